@@ -1,0 +1,1 @@
+"""The ``farm-stereo`` command: one module per subcommand."""

@@ -1,0 +1,73 @@
+"""The calibration of a rectified, parallel stereo rig."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+import math
+
+from .errors import CalibrationError
+
+__all__ = ['Calibration']
+
+
+@dataclass(frozen=True)
+class Calibration:
+    """Intrinsics of the rectified left camera and the baseline of the rig.
+
+    Attributes
+    ----------
+    fx_px, fy_px : float
+        Focal lengths in pixels (P[0] and P[5] of the rectified CameraInfo).
+    cx_px, cy_px : float
+        Principal point in pixels (P[2] and P[6]); pixel centres are at integer coordinates.
+    baseline_m : float
+        Distance between the optical centres in metres (``-P_right[3] / P_right[0]``).
+
+    Raises
+    ------
+    CalibrationError
+        If a value is not finite, a focal length or the baseline is not positive, or the
+        principal point is negative.
+
+    """
+
+    fx_px: float
+    fy_px: float
+    cx_px: float
+    cy_px: float
+    baseline_m: float
+
+    def __post_init__(self) -> None:
+        for name in ('fx_px', 'fy_px', 'cx_px', 'cy_px', 'baseline_m'):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, float)):
+                msg = f'calibration {name} must be a number, got {type(value).__name__}'
+                raise CalibrationError(msg)
+            if not math.isfinite(value):
+                msg = f'calibration {name} must be finite, got {value}'
+                raise CalibrationError(msg)
+        for name in ('fx_px', 'fy_px', 'baseline_m'):
+            if getattr(self, name) <= 0.0:
+                msg = f'calibration {name} must be positive, got {getattr(self, name)}'
+                raise CalibrationError(msg)
+        for name in ('cx_px', 'cy_px'):
+            if getattr(self, name) < 0.0:
+                msg = f'calibration {name} must not be negative, got {getattr(self, name)}'
+                raise CalibrationError(msg)
+
+    @property
+    def focal_baseline_px_m(self) -> float:
+        """``fx * B``: disparity in px times depth in m."""
+        return self.fx_px * self.baseline_m
+
+    def disparity_px_for_depth_m(self, depth_m: float) -> float:
+        """Disparity in pixels of a point at ``depth_m`` metres (``inf`` for 0 m)."""
+        if depth_m <= 0.0:
+            return math.inf
+        return self.focal_baseline_px_m / depth_m
+
+    def depth_m_for_disparity_px(self, disparity_px: float) -> float:
+        """Depth in metres of a disparity in pixels (NaN for a disparity that is not positive)."""
+        if not disparity_px > 0.0:
+            return math.nan
+        return self.focal_baseline_px_m / disparity_px
