@@ -1,0 +1,155 @@
+"""``farm-stereo pair``: depth of one rectified image pair, without ROS.
+
+Writes into the output directory: matches.csv, depth.npy, depth.png, matches.png, features.png
+and summary.json. Everything is computed before anything is written, so a failure leaves no
+partial output.
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+import sys
+from typing import Any
+
+__all__ = ['register', 'run']
+
+
+def register(subparsers: Any) -> None:
+    """Add the ``pair`` subcommand."""
+    parser = subparsers.add_parser(
+        'pair', help='depth of one rectified pair to files',
+        description='Run the depth pipeline on one rectified left/right pair and write '
+                    'matches.csv, depth.npy, depth.png, matches.png, features.png, summary.json.')
+    parser.add_argument('left', help='left image (PNG, JPEG, ...)')
+    parser.add_argument('right', help='right image')
+    parser.add_argument('--fx', type=float, required=True, help='focal length x, px')
+    parser.add_argument('--fy', type=float, default=None, help='focal length y, px (default fx)')
+    parser.add_argument('--cx', type=float, required=True, help='principal point x, px')
+    parser.add_argument('--cy', type=float, required=True, help='principal point y, px')
+    parser.add_argument('--baseline-m', type=float, required=True, help='baseline, m')
+    add_pipeline_arguments(parser)
+    parser.add_argument('--out', required=True, help='output directory')
+    parser.set_defaults(func=run)
+
+
+def add_pipeline_arguments(parser: argparse.ArgumentParser) -> None:
+    """Add the options every command that runs the pipeline shares."""
+    from farm_stereo_depth.pipeline.params import METHODS
+
+    parser.add_argument('--method', choices=METHODS, default=None,
+                        help='matching method (default: improved, or the params file)')
+    parser.add_argument('--params', default=None, metavar='FILE.yaml',
+                        help='pipeline parameters: a mapping or a ROS 2 parameters file')
+    parser.add_argument('--min-depth-m', type=float, default=None, help='nearest depth kept, m')
+    parser.add_argument('--max-depth-m', type=float, default=None, help='farthest depth kept, m')
+
+
+def pipeline_params_from_args(args: argparse.Namespace) -> Any:
+    """Pipeline parameters from ``--params``, then ``--method`` and the depth range on top."""
+    from farm_stereo_depth.params_file import load_pipeline_params
+    from farm_stereo_depth.pipeline import PipelineParams
+
+    params = PipelineParams()
+    if args.params:
+        params, ignored = load_pipeline_params(args.params)
+        if ignored:
+            print(f'note: {args.params}: not pipeline parameters, not used here: '
+                  f'{", ".join(ignored)}', file=sys.stderr)
+    changes: dict[str, Any] = {}
+    if args.method:
+        changes['method'] = args.method
+    if args.min_depth_m is not None:
+        changes['min_depth_m'] = args.min_depth_m
+    if args.max_depth_m is not None:
+        changes['max_depth_m'] = args.max_depth_m
+    return params.with_changes(**changes) if changes else params
+
+
+def _read_rgb(path: str) -> Any:
+    import cv2
+
+    if not Path(path).is_file():
+        msg = f'no such image file: {path}'
+        raise FileNotFoundError(msg)
+    image = cv2.imread(path, cv2.IMREAD_COLOR)
+    if image is None:
+        msg = f'cannot read {path} as an image'
+        raise ValueError(msg)
+    return cv2.cvtColor(image, cv2.COLOR_BGR2RGB)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run the pipeline on one pair and write its outputs; return the exit code."""
+    import json
+
+    import cv2
+    import numpy as np
+
+    from farm_stereo_depth.pipeline import Calibration, PipelineError, compute_depth
+    from farm_stereo_depth.visualization import colorize_depth, draw_features, draw_matches
+
+    try:
+        calibration = Calibration(fx_px=args.fx, fy_px=args.fy if args.fy is not None else args.fx,
+                                  cx_px=args.cx, cy_px=args.cy, baseline_m=args.baseline_m)
+        params = pipeline_params_from_args(args)
+        left = _read_rgb(args.left)
+        right = _read_rgb(args.right)
+        result = compute_depth(left, right, calibration, params)
+    except (PipelineError, OSError, ValueError) as error:
+        print(f'farm-stereo pair: error: {error}', file=sys.stderr)
+        return 2
+
+    m = result.matches
+    rows = ['xl,yl,xr,yr,disparity_px,depth_m,confidence']
+    for i in range(m.count):
+        rows.append(f'{m.left_xy[i, 0]:.0f},{m.left_xy[i, 1]:.0f},{m.right_xy[i, 0]:.3f},'
+                    f'{m.right_xy[i, 1]:.0f},{m.disparity_px[i]:.3f},{m.depth_m[i]:.4f},'
+                    f'{m.confidence[i]:.3f}')
+    summary = {
+        'method': result.method,
+        'parameters': params.to_dict(),
+        'calibration': {'fx_px': calibration.fx_px, 'fy_px': calibration.fy_px,
+                        'cx_px': calibration.cx_px, 'cy_px': calibration.cy_px,
+                        'baseline_m': calibration.baseline_m},
+        'image_size': list(result.image_size),
+        'features_left': int(result.left_points.shape[0]),
+        'features_right': int(result.right_points.shape[0]),
+        'canny_high_threshold': result.canny_high_threshold,
+        'initial_matches': result.initial_match_count,
+        'matches': m.count,
+        'energy_kept_ratio': result.energy_kept_ratio,
+        'uniformity_percent': {'left': result.uniformity_left.percent,
+                               'right': result.uniformity_right.percent},
+        'block_counts': {'left': result.uniformity_left.block_counts.tolist(),
+                         'right': result.uniformity_right.block_counts.tolist()},
+        'dense_density': float(np.isfinite(result.depth_m).mean()),
+        'timings_ms': result.timings_ms,
+    }
+
+    def png(image: Any) -> bytes:
+        ok, data = cv2.imencode('.png', cv2.cvtColor(image, cv2.COLOR_RGB2BGR))
+        if not ok:
+            raise ValueError('PNG encoding failed')
+        return bytes(data.tobytes())
+
+    files: dict[str, bytes] = {
+        'matches.csv': ('\n'.join(rows) + '\n').encode(),
+        'depth.png': png(colorize_depth(result.depth_m)),
+        'matches.png': png(draw_matches(left, right, m)),
+        'features.png': png(draw_features(left, result.left_points, result.uniformity_left)),
+        'summary.json': (json.dumps(summary, indent=2, allow_nan=True) + '\n').encode(),
+    }
+    out = Path(args.out)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        np.save(out / 'depth.npy', result.depth_m)
+        for name, data in files.items():
+            (out / name).write_bytes(data)
+    except OSError as error:
+        print(f'farm-stereo pair: error: cannot write to {out}: {error}', file=sys.stderr)
+        return 2
+    print(f'{result.method}: {m.count} matches from {result.left_points.shape[0]} left points, '
+          f'uniformity {result.uniformity_left.percent:.1f}%, '
+          f'{result.timings_ms["total"]:.1f} ms; wrote {out}')
+    return 0
