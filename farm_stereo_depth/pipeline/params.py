@@ -86,7 +86,15 @@ class PipelineParams:
     dense_right_search: bool = _param(
         True, 'improved: search every right pixel of the row in the disparity range, not only '
         'right feature points')
-    subpixel: bool = _param(True, 'improved: refine disparity by a parabola through the cost')
+    subpixel: bool = _param(True, 'improved: sub-pixel disparity by an equiangular fit through '
+                            'the descriptor cost')
+    subpixel_refine: bool = _param(
+        True, 'improved: then refine each kept match by least squares on a window of the mean '
+        'images (gain- and offset-normalized)')
+    refine_half_width_px: int = _param(5, 'improved: refinement window half width, px',
+                                       low=1, high=15)
+    refine_half_height_px: int = _param(2, 'improved: refinement window half height, px',
+                                        low=0, high=15)
     uniqueness_ratio: float = _param(
         0.9, 'improved: keep a match only when best cost <= ratio * second-best cost outside '
         '+-1 px (1: off)', low=0.1, high=1.0)
@@ -100,9 +108,9 @@ class PipelineParams:
     sift_ratio: float = _param(0.8, 'sift: Lowe ratio test threshold', low=0.1, high=1.0)
     # Step 6: energy filter.
     energy_filter: bool = _param(True, 'apply the energy filter to the initial matches')
-    energy_radius_px: float = _param(12.0, 'radius c of the energy filter neighbourhoods, px',
+    energy_radius_px: float = _param(6.0, 'radius c of the energy filter neighbourhoods, px',
                                      low=1.0, high=200.0)
-    energy_min_ratio: float = _param(0.5, 'keep a match when P >= this (P_min)',
+    energy_min_ratio: float = _param(0.9, 'keep a match when P >= this (P_min)',
                                      low=0.0, high=1.0)
     # SGBM.
     sgbm_block_size_px: int = _param(5, 'sgbm: block size, odd', low=1, high=21)

@@ -35,6 +35,7 @@ from .features import EdgePoints, auto_canny, canny_points, smooth
 from .matching import match_dense, match_image, match_points
 from .mean_image import Channels, as_rgb, five_channels
 from .params import PipelineParams
+from .refine import refine_disparity
 from .result import Matches, PipelineResult
 from .sgbm import sgbm_disparity
 from .sift import sift_match
@@ -145,6 +146,11 @@ class StereoPipeline:
             left_xy, disparity, cost = left_xy[kept], disparity[kept], cost[kept]
             confidence = confidence[kept] * p[kept].astype(np.float32)
         kept_ratio = disparity.shape[0] / initial_count if initial_count else float('nan')
+        if method == 'improved' and params.subpixel and params.subpixel_refine:
+            disparity = timer.run('subpixel_refine', lambda: refine_disparity(
+                ch_l.mean, ch_r.mean, left_xy, disparity,
+                half_width_px=params.refine_half_width_px,
+                half_height_px=params.refine_half_height_px))
 
         matches = timer.run('triangulation', lambda: _matches(
             left_xy, disparity, cost, confidence, calibration))

@@ -201,3 +201,30 @@ def test_parameters_are_validated():
         PipelineParams().with_changes(no_such_thing=1)
     with pytest.raises(ParameterError, match='no disparity'):
         PipelineParams(min_depth_m=200.0, max_depth_m=400.0).disparity_range_px(84.0)
+
+
+@pytest.mark.parametrize('disparity', [25.0, 25.35, 31.8])
+def test_refinement_recovers_a_fractional_shift_despite_gain_and_offset(plane_pair, disparity):
+    from farm_stereo_depth.pipeline.refine import refine_disparity
+
+    pair = plane_pair(a=disparity, b=0.0, c=0.0, gain=1.05, offset=3.0, noise_sigma=0.5)
+    left_mean = five_channels(pair.left).mean
+    right_mean = five_channels(pair.right).mean
+    rng = np.random.default_rng(4)
+    xy = np.stack([rng.integers(60, 620, 500), rng.integers(10, 470, 500)], axis=1)
+    start = (disparity + rng.uniform(-0.5, 0.5, 500)).astype(np.float32)
+    refined = refine_disparity(left_mean, right_mean, xy, start)
+    error = np.abs(refined - disparity)
+    assert np.median(error) < 0.05
+    assert np.percentile(error, 95) < 0.15
+
+
+def test_refinement_leaves_points_at_the_border_alone(plane_pair):
+    from farm_stereo_depth.pipeline.refine import refine_disparity
+
+    pair = plane_pair(a=30.0, b=0.0, c=0.0)
+    mean_l, mean_r = five_channels(pair.left).mean, five_channels(pair.right).mean
+    xy = np.array([[32, 100], [5, 100], [635, 100], [300, 0]])
+    start = np.full(4, 29.6, np.float32)
+    refined = refine_disparity(mean_l, mean_r, xy, start)
+    assert np.all(refined == start)  # each window would leave one of the images
