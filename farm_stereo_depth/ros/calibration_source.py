@@ -1,0 +1,149 @@
+"""Where the node's calibration comes from: CameraInfo topics, camera_info files or parameters.
+
+``calibration_source`` picks one (``camera_info``, ``file``, ``parameters``) or ``auto``: the
+first of them, in that order, that gives a calibration. A CameraInfo that arrives replaces the
+previous one of its side, so a change of calibration takes effect on the next pair.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING, Any, NamedTuple
+
+from .camera_info import calibration_from_camera_info, camera_info_from_yaml
+from .errors import CameraInfoError
+
+if TYPE_CHECKING:
+    from ..pipeline import Calibration
+    from .node_params import NodeConfig
+
+__all__ = ['CalibrationResolver', 'ResolvedCalibration']
+
+
+class ResolvedCalibration(NamedTuple):
+    """A calibration and the source it came from (``camera_info``, ``file``, ``parameters``)."""
+
+    calibration: Calibration
+    source: str
+
+
+def _check_size(info: Any, image_size: tuple[int, int] | None, side: str) -> None:
+    if image_size is None:
+        return
+    width, height = int(getattr(info, 'width', 0)), int(getattr(info, 'height', 0))
+    if width > 0 and height > 0 and (width, height) != tuple(image_size):
+        msg = (f'{side} camera_info is for {width}x{height} images but the images are '
+               f'{image_size[0]}x{image_size[1]}')
+        raise CameraInfoError(msg)
+
+
+class CalibrationResolver:
+    """Keep the latest CameraInfo of each side and the configured fallbacks; resolve on demand.
+
+    Not thread-safe: the executor's thread calls it.
+    """
+
+    def __init__(self) -> None:
+        self._infos: list[Any] = [None, None]
+        self._files: tuple[Any, Any] | None = None
+        self._file_error: str | None = None
+        self._source = 'auto'
+        self._fixed: dict[str, float] = {}
+
+    def set_camera_info(self, side: int, info: Any) -> None:
+        """Store the latest CameraInfo of ``side`` (0 left, 1 right)."""
+        self._infos[side] = info
+
+    @property
+    def has_camera_info(self) -> tuple[bool, bool]:
+        """Whether a CameraInfo has arrived for (left, right)."""
+        return self._infos[0] is not None, self._infos[1] is not None
+
+    @staticmethod
+    def load_files(left_path: str, right_path: str) -> tuple[Any, Any] | None:
+        """Read the two camera_info files; ``None`` when neither is set.
+
+        Raises
+        ------
+        CameraInfoError
+            If only one is set, or one cannot be read.
+
+        """
+        if not left_path and not right_path:
+            return None
+        if not left_path or not right_path:
+            raise CameraInfoError('left_camera_info_file and right_camera_info_file must be set '
+                                  'together; only one is set')
+        return camera_info_from_yaml(left_path), camera_info_from_yaml(right_path)
+
+    def configure(self, config: NodeConfig, files: tuple[Any, Any] | None = None,
+                  file_error: str | None = None) -> None:
+        """Take the calibration parameters of ``config`` and the loaded files (if any)."""
+        self._source = config.calibration_source
+        self._files = files
+        self._file_error = file_error
+        self._fixed = {'fx_px': config.fx_px, 'fy_px': config.fy_px, 'cx_px': config.cx_px,
+                       'cy_px': config.cy_px, 'baseline_m': config.baseline_m}
+
+    def _from_camera_info(self, image_size: tuple[int, int] | None) -> Calibration:
+        left, right = self._infos
+        if left is None or right is None:
+            missing = ' and '.join(f'{s}/camera_info' for s, i in
+                                   zip(('left', 'right'), self._infos, strict=True) if i is None)
+            msg = f'no CameraInfo received yet on {missing}'
+            raise CameraInfoError(msg)
+        _check_size(left, image_size, 'left')
+        _check_size(right, image_size, 'right')
+        return calibration_from_camera_info(left, right)
+
+    def _from_files(self, image_size: tuple[int, int] | None) -> Calibration:
+        if self._file_error is not None:
+            raise CameraInfoError(self._file_error)
+        if self._files is None:
+            raise CameraInfoError('no camera_info files set (left_camera_info_file, '
+                                  'right_camera_info_file)')
+        _check_size(self._files[0], image_size, 'left')
+        _check_size(self._files[1], image_size, 'right')
+        return calibration_from_camera_info(*self._files)
+
+    def _from_parameters(self, image_size: tuple[int, int] | None) -> Calibration:
+        from ..pipeline import Calibration, CalibrationError
+
+        fixed = self._fixed
+        if fixed.get('fx_px', 0.0) <= 0.0 or fixed.get('baseline_m', 0.0) <= 0.0:
+            raise CameraInfoError('no fixed calibration: fx_px and baseline_m are 0')
+        if image_size is None and not (fixed['cx_px'] and fixed['cy_px']):
+            raise CameraInfoError('the image size is not known yet (cx_px and cy_px are 0: the '
+                                  'image centre)')
+        width, height = image_size if image_size is not None else (1, 1)
+        try:
+            return Calibration(
+                fx_px=fixed['fx_px'], fy_px=fixed['fy_px'] or fixed['fx_px'],
+                cx_px=fixed['cx_px'] or (width - 1) / 2.0,
+                cy_px=fixed['cy_px'] or (height - 1) / 2.0, baseline_m=fixed['baseline_m'])
+        except CalibrationError as exc:
+            msg = f'the calibration parameters are not valid: {exc}'
+            raise CameraInfoError(msg) from exc
+
+    def resolve(self, image_size: tuple[int, int] | None) -> ResolvedCalibration:
+        """Return the calibration for a pair of ``image_size`` (width, height) px.
+
+        With ``image_size`` ``None`` (no pair seen yet) the sizes are not checked.
+
+        Raises
+        ------
+        CameraInfoError
+            With the reason of every source tried, when none gives a calibration.
+
+        """
+        order = ('camera_info', 'file', 'parameters') if self._source == 'auto' else \
+            (self._source,)
+        makers = {'camera_info': self._from_camera_info, 'file': self._from_files,
+                  'parameters': self._from_parameters}
+        reasons = []
+        for source in order:
+            try:
+                return ResolvedCalibration(makers[source](image_size), source)
+            except CameraInfoError as exc:
+                reasons.append(f'{source}: {exc}')
+        msg = 'no calibration (' + '; '.join(reasons) + ')'
+        raise CameraInfoError(msg)

@@ -1,0 +1,362 @@
+"""What stereo_depth_node measures about itself, and how its diagnostics judge it.
+
+:class:`NodeStats` is written by the executor thread (images, pairs, rejections) and the worker
+(results, failures) and read by the diagnostics timer; it is thread-safe. :func:`assess` turns a
+snapshot of it into the node's diagnostic tasks:
+
+``input``
+    Pair rate against ``expected_rate_hz`` (WARN below ``(1 - rate_tolerance)`` of it), image
+    rates, counters of images, pairs, unmatched and rejected images, the last error. ERROR when
+    no pair has arrived for ``stale_timeout_s``.
+``output``
+    Output rate (WARN when low), pairs processed, dropped, failed, waiting, the age of the stamps
+    at publish on the node clock (WARN above ``max_stamp_age_s``).
+``processing``
+    Processing time mean, p95 and max, in total and per stage; latency from the receipt of a
+    pair to the publication of its outputs (steady clock) p50, p95 and max. WARN after a
+    pipeline failure.
+``depth``
+    Feature points, initial and kept matches, the energy filter's kept ratio, uniformity in
+    percent. WARN when uniformity is below ``min_uniformity_percent`` or matches below
+    ``min_matches``.
+``calibration``
+    Its source and values; ERROR when there is none.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+import math
+import threading
+import time
+from typing import Any
+
+from .diagnostics import (
+    ERROR,
+    OK,
+    WARN,
+    Clock,
+    FrequencyMonitor,
+    RollingStats,
+    StatsSummary,
+    TaskReport,
+)
+from .handover import HandoverCounters
+from .sync import SyncCounters
+
+__all__ = ['HealthLimits', 'NodeStats', 'ResultSummary', 'StatsSnapshot', 'assess', 'summary_of']
+
+
+@dataclass(frozen=True)
+class HealthLimits:
+    """Thresholds of the diagnostics (the node parameters of the same names)."""
+
+    expected_rate_hz: float = 30.0
+    rate_tolerance: float = 0.1
+    stale_timeout_s: float = 2.0
+    min_uniformity_percent: float = 40.0
+    min_matches: int = 50
+    max_stamp_age_s: float = 1.0
+
+
+@dataclass(frozen=True)
+class ResultSummary:
+    """What the diagnostics keep of one pipeline result."""
+
+    method: str
+    left_points: int
+    right_points: int
+    initial_matches: int
+    matches: int
+    energy_kept_ratio: float
+    uniformity_percent: float
+    canny_high_threshold: float
+
+
+@dataclass(frozen=True)
+class StatsSnapshot:
+    """A consistent copy of :class:`NodeStats` and the counters held elsewhere."""
+
+    uptime_s: float
+    left_rate_hz: float
+    right_rate_hz: float
+    pair_rate_hz: float
+    output_rate_hz: float
+    seconds_since_pair: float
+    pairs_received: int
+    rejected: dict[str, int]
+    failed: int
+    processed: int
+    dropped: int
+    waiting: int
+    left_images: int
+    right_images: int
+    left_unmatched: int
+    right_unmatched: int
+    sync_mode: str
+    processing_ms: StatsSummary
+    stages_ms: dict[str, StatsSummary]
+    latency_ms: StatsSummary
+    stamp_age_s: StatsSummary
+    last_result: ResultSummary | None
+    last_error: str
+    last_failure: str
+    calibration: str
+    calibration_error: str
+    window_s: float
+
+    @property
+    def rejected_total(self) -> int:
+        """Pairs rejected before the worker, all causes."""
+        return sum(self.rejected.values())
+
+
+@dataclass
+class _Latest:
+    result: ResultSummary | None = None
+    error: str = ''
+    failure: str = ''
+    calibration: str = ''
+    calibration_error: str = 'not resolved yet'
+    rejected: dict[str, int] = field(default_factory=dict)
+    failed: int = 0
+    processed: int = 0
+
+
+class NodeStats:
+    """Thread-safe counters, rates and timing windows of the node.
+
+    Parameters
+    ----------
+    window_s : float
+        Window of the rates, s.
+    samples : int
+        Samples kept for the timing percentiles.
+    clock : callable returning int ns, optional
+        Steady clock; ``time.monotonic_ns`` by default.
+
+    """
+
+    def __init__(self, window_s: float = 5.0, samples: int = 300,
+                 clock: Clock | None = None) -> None:
+        self._clock: Clock = clock or time.monotonic_ns
+        self._start_ns = self._clock()
+        self._window_s = window_s
+        self.left = FrequencyMonitor(window_s, self._clock)
+        self.right = FrequencyMonitor(window_s, self._clock)
+        self.pairs = FrequencyMonitor(window_s, self._clock)
+        self.outputs = FrequencyMonitor(window_s, self._clock)
+        self._samples = samples
+        self.processing_ms = RollingStats(samples)
+        self.latency_ms = RollingStats(samples)
+        self.stamp_age_s = RollingStats(samples)
+        self._stages: dict[str, RollingStats] = {}
+        self._lock = threading.Lock()
+        self._latest = _Latest()
+
+    def now_ns(self) -> int:
+        """Read the steady clock of these statistics, ns."""
+        return self._clock()
+
+    def reject(self, cause: str, reason: str) -> None:
+        """Count a pair rejected before the worker (``cause``: a short key) and keep why."""
+        with self._lock:
+            self._latest.rejected[cause] = self._latest.rejected.get(cause, 0) + 1
+            self._latest.error = reason
+
+    def set_calibration(self, description: str, error: str = '') -> None:
+        """Record the calibration in use (or, with ``error``, why there is none)."""
+        with self._lock:
+            if description:
+                self._latest.calibration = description
+            self._latest.calibration_error = error
+
+    def processed(self, summary: ResultSummary, timings_ms: dict[str, float],
+                  latency_ms: float, stamp_age_s: float) -> None:
+        """Record a processed and published pair."""
+        self.outputs.tick()
+        self.latency_ms.add(latency_ms)
+        self.stamp_age_s.add(stamp_age_s)
+        self.processing_ms.add(float(timings_ms.get('total', math.nan)))
+        with self._lock:
+            self._latest.result = summary
+            self._latest.processed += 1
+            for stage, value in timings_ms.items():
+                if stage == 'total':
+                    continue
+                if stage not in self._stages:
+                    self._stages[stage] = RollingStats(self._samples)
+                self._stages[stage].add(float(value))
+
+    def failed(self, reason: str) -> None:
+        """Record a pair the pipeline or the publishers failed on."""
+        with self._lock:
+            self._latest.failed += 1
+            self._latest.failure = reason
+            self._latest.error = reason
+
+    def snapshot(self, *, handover: HandoverCounters, sync: SyncCounters,
+                 sync_mode: str) -> StatsSnapshot:
+        """Copy everything; the hand-over and sync counters come from their owners."""
+        now = self._clock()
+        with self._lock:
+            latest = self._latest
+            stages = {name: stats.summary() for name, stats in self._stages.items()}
+            rejected = dict(latest.rejected)
+            result, error, failure = latest.result, latest.error, latest.failure
+            calibration, calibration_error = latest.calibration, latest.calibration_error
+            failed, processed = latest.failed, latest.processed
+        return StatsSnapshot(
+            uptime_s=(now - self._start_ns) / 1e9,
+            left_rate_hz=self.left.rate_hz(now), right_rate_hz=self.right.rate_hz(now),
+            pair_rate_hz=self.pairs.rate_hz(now), output_rate_hz=self.outputs.rate_hz(now),
+            seconds_since_pair=self.pairs.seconds_since_last(now),
+            pairs_received=self.pairs.total, rejected=rejected, failed=failed,
+            processed=processed, dropped=handover.dropped, waiting=handover.waiting,
+            left_images=sync.left_received, right_images=sync.right_received,
+            left_unmatched=sync.left_unmatched, right_unmatched=sync.right_unmatched,
+            sync_mode=sync_mode, processing_ms=self.processing_ms.summary(), stages_ms=stages,
+            latency_ms=self.latency_ms.summary(), stamp_age_s=self.stamp_age_s.summary(),
+            last_result=result, last_error=error, last_failure=failure,
+            calibration=calibration, calibration_error=calibration_error,
+            window_s=self._window_s)
+
+
+def _rate_check(report: TaskReport, what: str, rate_hz: float, limits: HealthLimits) -> None:
+    if limits.expected_rate_hz <= 0:
+        report.merge_summary(OK, f'{what} {rate_hz:.1f} Hz')
+        return
+    minimum = limits.expected_rate_hz * (1.0 - limits.rate_tolerance)
+    if rate_hz < minimum:
+        report.merge_summary(WARN, f'{what} too low: {rate_hz:.1f} Hz, expected '
+                                   f'{limits.expected_rate_hz:g} Hz')
+    else:
+        report.merge_summary(OK, f'{what} {rate_hz:.1f} Hz')
+
+
+def _input_report(s: StatsSnapshot, limits: HealthLimits) -> TaskReport:
+    report = TaskReport('input')
+    _rate_check(report, 'pair rate', s.pair_rate_hz, limits)
+    if s.seconds_since_pair >= limits.stale_timeout_s:
+        what = 'no stereo pair received yet' if s.pairs_received == 0 else \
+            f'no stereo pair for {s.seconds_since_pair:.1f} s'
+        report.merge_summary(ERROR, f'{what} (left {s.left_rate_hz:.1f} Hz, right '
+                                    f'{s.right_rate_hz:.1f} Hz)')
+    if s.rejected_total:
+        report.merge_summary(OK, f'{s.rejected_total} pairs rejected')
+    report.add('Pair rate (Hz)', s.pair_rate_hz)
+    report.add('Expected rate (Hz)', limits.expected_rate_hz)
+    report.add('Minimum acceptable rate (Hz)',
+               limits.expected_rate_hz * (1.0 - limits.rate_tolerance))
+    report.add('Left image rate (Hz)', s.left_rate_hz)
+    report.add('Right image rate (Hz)', s.right_rate_hz)
+    report.add('Duration of window (s)', s.window_s)
+    report.add('Seconds since last pair', s.seconds_since_pair)
+    report.add('Sync', s.sync_mode)
+    report.add('Left images received', s.left_images)
+    report.add('Right images received', s.right_images)
+    report.add('Left images unmatched', s.left_unmatched)
+    report.add('Right images unmatched', s.right_unmatched)
+    report.add('Pairs received', s.pairs_received)
+    report.add('Pairs rejected', s.rejected_total)
+    for cause in sorted(s.rejected):
+        report.add(f'Pairs rejected ({cause})', s.rejected[cause])
+    report.add('Last error', s.last_error or 'none')
+    return report
+
+
+def _output_report(s: StatsSnapshot, limits: HealthLimits) -> TaskReport:
+    report = TaskReport('output')
+    _rate_check(report, 'output rate', s.output_rate_hz, limits)
+    if (limits.max_stamp_age_s > 0 and s.stamp_age_s.count
+            and s.stamp_age_s.p50 > limits.max_stamp_age_s):
+        report.merge_summary(WARN, f'outputs are {s.stamp_age_s.p50:.2f} s after their stamps '
+                                   f'(more than {limits.max_stamp_age_s:g} s; use_sim_time for '
+                                   f'a bag?)')
+    if s.dropped:
+        report.merge_summary(OK, f'{s.dropped} pairs dropped for newer ones')
+    report.add('Output rate (Hz)', s.output_rate_hz)
+    report.add('Pairs processed', s.processed)
+    report.add('Pairs dropped', s.dropped)
+    report.add('Pairs failed', s.failed)
+    report.add('Pairs waiting', s.waiting)
+    report.add('Stamp age at publish median (s)', s.stamp_age_s.p50)
+    report.add('Stamp age at publish max (s)', s.stamp_age_s.max)
+    return report
+
+
+def _processing_report(s: StatsSnapshot) -> TaskReport:
+    report = TaskReport('processing')
+    if s.processing_ms.count:
+        report.merge_summary(OK, f'{s.processing_ms.mean:.1f} ms per pair, latency p95 '
+                                 f'{s.latency_ms.p95:.1f} ms')
+    else:
+        report.merge_summary(OK, 'no pair processed yet')
+    if s.last_failure:
+        report.merge_summary(WARN, f'pipeline failed on {s.failed} pairs, last: '
+                                   f'{s.last_failure}')
+    report.add('Processing time mean (ms)', s.processing_ms.mean)
+    report.add('Processing time p95 (ms)', s.processing_ms.p95)
+    report.add('Processing time max (ms)', s.processing_ms.max)
+    report.add('Latency p50 (ms)', s.latency_ms.p50)
+    report.add('Latency p95 (ms)', s.latency_ms.p95)
+    report.add('Latency max (ms)', s.latency_ms.max)
+    report.add('Latency mean (ms)', s.latency_ms.mean)
+    report.add('Samples', s.processing_ms.count)
+    for stage, stats in s.stages_ms.items():
+        report.add(f'Stage {stage} mean (ms)', stats.mean)
+        report.add(f'Stage {stage} p95 (ms)', stats.p95)
+    report.add('Last failure', s.last_failure or 'none')
+    return report
+
+
+def _depth_report(s: StatsSnapshot, limits: HealthLimits) -> TaskReport:
+    report = TaskReport('depth')
+    r = s.last_result
+    if r is None:
+        report.merge_summary(OK, 'no pair processed yet')
+        return report
+    report.merge_summary(OK, f'{r.matches} matches, uniformity {r.uniformity_percent:.1f} %')
+    if not r.uniformity_percent >= limits.min_uniformity_percent:
+        report.merge_summary(WARN, f'uniformity {r.uniformity_percent:.1f} % below '
+                                   f'{limits.min_uniformity_percent:g} %')
+    if r.matches < limits.min_matches:
+        report.merge_summary(WARN, f'{r.matches} matches, fewer than {limits.min_matches}')
+    report.add('Method', r.method)
+    report.add('Feature points left', r.left_points)
+    report.add('Feature points right', r.right_points)
+    report.add('Initial matches', r.initial_matches)
+    report.add('Matches', r.matches)
+    report.add('Energy filter kept ratio', r.energy_kept_ratio)
+    report.add('Uniformity (%)', r.uniformity_percent)
+    report.add('Canny high threshold', r.canny_high_threshold)
+    return report
+
+
+def _calibration_report(s: StatsSnapshot) -> TaskReport:
+    report = TaskReport('calibration')
+    if s.calibration_error:
+        report.merge_summary(ERROR, f'calibration missing: {s.calibration_error}')
+    else:
+        report.merge_summary(OK, s.calibration)
+    report.add('Calibration', s.calibration or 'none')
+    report.add('Error', s.calibration_error or 'none')
+    return report
+
+
+def assess(snapshot: StatsSnapshot, limits: HealthLimits) -> list[TaskReport]:
+    """Judge the node's diagnostic tasks for ``snapshot`` (see the module docstring)."""
+    return [_input_report(snapshot, limits), _output_report(snapshot, limits),
+            _processing_report(snapshot), _depth_report(snapshot, limits),
+            _calibration_report(snapshot)]
+
+
+def summary_of(result: Any) -> ResultSummary:
+    """Keep what the diagnostics need of a PipelineResult."""
+    return ResultSummary(
+        method=str(result.method), left_points=int(len(result.left_points)),
+        right_points=int(len(result.right_points)),
+        initial_matches=int(result.initial_match_count), matches=int(result.matches.count),
+        energy_kept_ratio=float(result.energy_kept_ratio),
+        uniformity_percent=float(result.uniformity_left.percent),
+        canny_high_threshold=float(result.canny_high_threshold))

@@ -1,0 +1,433 @@
+"""stereo_depth_node: synchronized rectified stereo images in, depth, points and diagnostics out.
+
+Topics (relative names, so that namespaces and remapping work)
+--------------------------------------------------------------
+Subscribed, with the sensor-data QoS (best effort, so that best-effort drivers and a reliable
+``ros2 bag play`` both connect):
+
+- ``left/image_rect``, ``right/image_rect`` (sensor_msgs/Image), or with
+  ``image_transport: compressed`` ``left/image_rect/compressed``,
+  ``right/image_rect/compressed`` (sensor_msgs/CompressedImage);
+- ``left/camera_info``, ``right/camera_info`` (sensor_msgs/CameraInfo).
+
+Published (reliable), every message with the left image's stamp and frame_id:
+
+- ``depth`` (sensor_msgs/Image 32FC1, metres, NaN unknown), ``points2``
+  (sensor_msgs/PointCloud2 of the kept matches), ``disparity`` (stereo_msgs/DisparityImage);
+- ``~/matches/image`` (sensor_msgs/Image rgb8), the pair with its matches drawn;
+- ``/diagnostics`` (diagnostic_msgs/DiagnosticArray), once per ``diagnostics_period_s``.
+
+Threads
+-------
+The executor's thread runs the callbacks: they convert the images, pair them and hand the pair
+over (:class:`~.handover.Handover`, at most ``max_pending_pairs``; the newest wins). One worker
+thread runs the pipeline and publishes. Shutdown sets a stop event and joins the worker.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+import threading
+from typing import Any, NamedTuple
+
+import numpy as np
+from numpy.typing import NDArray
+import rclpy
+from rclpy.clock import Clock, ClockType
+from rclpy.exceptions import (
+    InvalidParameterTypeException,
+    InvalidParameterValueException,
+    ParameterException,
+)
+from rclpy.executors import ExternalShutdownException
+from rclpy.logging import get_logger
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.qos_overriding_options import QoSOverridingOptions
+
+from ..pipeline import PipelineError, PipelineParams, StereoPipeline, parameter_specs
+from .calibration_source import CalibrationResolver, ResolvedCalibration
+from .diagnostics import to_diagnostic_array
+from .errors import CameraInfoError, ConfigurationError, ImageConversionError
+from .handover import Handover
+from .health import HealthLimits, NodeStats, assess, summary_of
+from .image_codec import array_to_image_msg, compressed_msg_to_rgb8, copy_header, to_rgb8
+from .match_image import draw_matches
+from .node_params import NodeConfig, descriptor, node_param_specs
+from .outputs import build_outputs
+from .sync import LEFT, RIGHT, StereoSync
+
+__all__ = ['NODE_NAME', 'StereoDepthNode', 'main']
+
+NODE_NAME = 'stereo_depth_node'
+
+_SIDES = ('left', 'right')
+_SYNC_PARAMS = frozenset({'approximate_sync', 'approximate_sync_tolerance_seconds',
+                          'queue_size'})
+_CALIBRATION_PARAMS = frozenset({'calibration_source', 'left_camera_info_file',
+                                 'right_camera_info_file', 'fx_px', 'fy_px', 'cx_px', 'cy_px',
+                                 'baseline_m'})
+_WARN_THROTTLE_S = 5.0
+_JOIN_TIMEOUT_S = 10.0
+
+
+class _Job(NamedTuple):
+    """A converted pair, with everything the worker needs to process and publish it."""
+
+    left_rgb: NDArray[np.uint8]
+    right_rgb: NDArray[np.uint8]
+    header: Any
+    stamp_ns: int
+    calibration: ResolvedCalibration
+    params: PipelineParams
+    config: NodeConfig
+    receipt_ns: int
+
+
+def _stamp_ns(stamp: Any) -> int:
+    return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
+
+
+def _describe(resolved: ResolvedCalibration) -> str:
+    c = resolved.calibration
+    return (f'from {resolved.source}: fx {c.fx_px:g} px, fy {c.fy_px:g} px, cx {c.cx_px:g} px, '
+            f'cy {c.cy_px:g} px, baseline {c.baseline_m:g} m')
+
+
+class StereoDepthNode(Node):
+    """The stereo depth node (see the module docstring for topics and threads).
+
+    Parameters
+    ----------
+    node_name : str
+        Name of the node.
+    **kwargs
+        Passed to :class:`rclpy.node.Node` (``namespace``, ``parameter_overrides``, ...).
+
+    Raises
+    ------
+    ConfigurationError
+        If the parameters given at start-up (a params file, ``-p``) are of the wrong type, out
+        of range, or do not make a valid configuration together.
+
+    """
+
+    def __init__(self, node_name: str = NODE_NAME, **kwargs: Any) -> None:
+        super().__init__(node_name, **kwargs)
+        self._node_names = frozenset(spec.name for spec in node_param_specs())
+        self._pipeline_names = frozenset(spec.name for spec in parameter_specs())
+        try:
+            self._config, self._pipeline_params = self._declare_parameters()
+        except ConfigurationError:
+            super().destroy_node()
+            raise
+        config = self._config
+
+        self._stats = NodeStats()
+        self._sync = StereoSync(approximate=config.approximate_sync,
+                                tolerance_ns=config.tolerance_ns, queue_size=config.queue_size)
+        self._handover: Handover[_Job] = Handover(config.max_pending_pairs)
+        self._calibration = CalibrationResolver()
+        self._configure_calibration(config)
+        self._image_size: tuple[int, int] | None = None
+        self._last_warning_ns: dict[str, int] = {}
+        self._decode = compressed_msg_to_rgb8 if config.image_transport == 'compressed' \
+            else to_rgb8
+
+        self._subscribe(config)
+        self._advertise(config)
+        # Diagnostics run on a steady clock: with use_sim_time and a paused bag they still
+        # report (stale input), and simulated time does not change their period.
+        self._diagnostics_timer = self.create_timer(
+            config.diagnostics_period_s, self._publish_diagnostics,
+            clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self.add_on_set_parameters_callback(self._validate_parameters)
+        self.add_post_set_parameters_callback(self._apply_parameters)
+
+        self._stop = threading.Event()
+        self._worker = threading.Thread(target=self._run_worker, name='stereo_depth_worker')
+        self._worker.start()
+        self.get_logger().info(
+            f'ready: {config.image_transport} images, '
+            f'{"approximate" if config.approximate_sync else "exact"} sync, method '
+            f'{self._pipeline_params.method}, calibration source {config.calibration_source}')
+
+    # Set-up -------------------------------------------------------------------------------
+
+    def _declare_parameters(self) -> tuple[NodeConfig, PipelineParams]:
+        declarations = []
+        for spec in node_param_specs():
+            declarations.append((spec.name, spec.default, descriptor(
+                name=spec.name, type_=spec.type, doc=spec.doc, low=spec.low, high=spec.high,
+                choices=spec.choices, read_only=spec.read_only)))
+        for pspec in parameter_specs():
+            declarations.append((pspec.name, pspec.default, descriptor(
+                name=pspec.name, type_=pspec.type, doc=pspec.doc, low=pspec.low,
+                high=pspec.high, choices=pspec.choices)))
+        for name, default, desc in declarations:
+            try:
+                self.declare_parameter(name, default, desc)
+            except (InvalidParameterTypeException, InvalidParameterValueException,
+                    ParameterException) as exc:
+                msg = f'parameter {name}: {exc}'
+                raise ConfigurationError(msg) from exc
+        try:
+            config = NodeConfig.from_mapping(
+                {name: self.get_parameter(name).value for name in self._node_names})
+            params = PipelineParams.from_mapping(
+                {name: self.get_parameter(name).value for name in self._pipeline_names})
+        except ValueError as exc:
+            raise ConfigurationError(str(exc)) from exc
+        return config, params
+
+    def _subscribe(self, config: NodeConfig) -> None:
+        sensor_qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=config.qos_depth,
+                                reliability=ReliabilityPolicy.BEST_EFFORT,
+                                durability=DurabilityPolicy.VOLATILE)
+        overrides = QoSOverridingOptions.with_default_policies()
+        if config.image_transport == 'compressed':
+            from sensor_msgs.msg import CompressedImage as ImageType
+            suffix = '/compressed'
+        else:
+            from sensor_msgs.msg import Image as ImageType
+            suffix = ''
+        from sensor_msgs.msg import CameraInfo
+
+        self._image_subs = [
+            self.create_subscription(ImageType, f'{side}/image_rect{suffix}',
+                                     lambda msg, s=index: self._on_image(s, msg), sensor_qos,
+                                     qos_overriding_options=overrides)
+            for index, side in enumerate(_SIDES)]
+        self._info_subs = [
+            self.create_subscription(CameraInfo, f'{side}/camera_info',
+                                     lambda msg, s=index: self._calibration.set_camera_info(s,
+                                                                                            msg),
+                                     sensor_qos, qos_overriding_options=overrides)
+            for index, side in enumerate(_SIDES)]
+
+    def _advertise(self, config: NodeConfig) -> None:
+        from diagnostic_msgs.msg import DiagnosticArray
+        from sensor_msgs.msg import Image, PointCloud2
+        from stereo_msgs.msg import DisparityImage
+
+        out_qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=config.output_qos_depth,
+                             reliability=ReliabilityPolicy.RELIABLE,
+                             durability=DurabilityPolicy.VOLATILE)
+        overrides = QoSOverridingOptions.with_default_policies()
+        self._depth_pub = self.create_publisher(Image, 'depth', out_qos,
+                                                qos_overriding_options=overrides)
+        self._points_pub = self.create_publisher(PointCloud2, 'points2', out_qos,
+                                                 qos_overriding_options=overrides)
+        self._disparity_pub = self.create_publisher(DisparityImage, 'disparity', out_qos,
+                                                    qos_overriding_options=overrides)
+        self._matches_pub = self.create_publisher(Image, '~/matches/image', out_qos)
+        self._diagnostics_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+
+    def _configure_calibration(self, config: NodeConfig) -> None:
+        try:
+            files = CalibrationResolver.load_files(config.left_camera_info_file,
+                                                   config.right_camera_info_file)
+            error = None
+        except CameraInfoError as exc:
+            files, error = None, str(exc)
+            self.get_logger().error(f'camera_info files: {exc}')
+        self._calibration.configure(config, files, error)
+
+    # Parameters ---------------------------------------------------------------------------
+
+    def _split(self, parameters: list[Parameter]) -> tuple[dict[str, Any], dict[str, Any]]:
+        node_changes = {p.name: p.value for p in parameters if p.name in self._node_names}
+        pipeline_changes = {p.name: p.value for p in parameters if p.name in self._pipeline_names}
+        return node_changes, pipeline_changes
+
+    def _validate_parameters(self, parameters: list[Parameter]) -> Any:
+        """Refuse a change that makes an invalid configuration, saying why; change nothing."""
+        from rcl_interfaces.msg import SetParametersResult
+
+        node_changes, pipeline_changes = self._split(parameters)
+        try:
+            config = self._config.with_changes(**node_changes)
+            self._pipeline_params.with_changes(**pipeline_changes)
+            if {'left_camera_info_file', 'right_camera_info_file'} & set(node_changes):
+                CalibrationResolver.load_files(config.left_camera_info_file,
+                                               config.right_camera_info_file)
+        except ValueError as exc:
+            self.get_logger().warning(f'parameter change refused: {exc}')
+            return SetParametersResult(successful=False, reason=str(exc))
+        return SetParametersResult(successful=True)
+
+    def _apply_parameters(self, parameters: list[Parameter]) -> None:
+        """Apply an accepted change: the next pair uses the new values."""
+        node_changes, pipeline_changes = self._split(parameters)
+        if not node_changes and not pipeline_changes:
+            return
+        self._config = config = self._config.with_changes(**node_changes)
+        self._pipeline_params = self._pipeline_params.with_changes(**pipeline_changes)
+        if _SYNC_PARAMS & set(node_changes):
+            self._sync.configure(approximate=config.approximate_sync,
+                                 tolerance_ns=config.tolerance_ns, queue_size=config.queue_size)
+        if 'max_pending_pairs' in node_changes:
+            self._handover.set_max_pending(config.max_pending_pairs)
+        if _CALIBRATION_PARAMS & set(node_changes):
+            self._configure_calibration(config)
+        changes = ', '.join(f'{k}={v!r}' for k, v in {**node_changes, **pipeline_changes}.items())
+        self.get_logger().info(f'parameters changed: {changes}')
+
+    # Callbacks (executor thread) ----------------------------------------------------------
+
+    def _on_image(self, side: int, msg: Any) -> None:
+        receipt_ns = self._stats.now_ns()
+        (self._stats.left if side == LEFT else self._stats.right).tick(receipt_ns)
+        stamp_ns = _stamp_ns(msg.header.stamp)
+        add = self._sync.add_left if side == LEFT else self._sync.add_right
+        pair = add(stamp_ns, (msg, receipt_ns))
+        if pair is not None:
+            self._on_pair(pair.left, pair.right, pair.left_stamp_ns)
+
+    def _reject(self, cause: str, reason: str) -> None:
+        self._stats.reject(cause, reason)
+        # Throttled per cause, so that one cause does not hide another.
+        now_ns = self._stats.now_ns()
+        last_ns = self._last_warning_ns.get(cause)
+        if last_ns is None or now_ns - last_ns >= _WARN_THROTTLE_S * 1e9:
+            self._last_warning_ns[cause] = now_ns
+            self.get_logger().warning(f'stereo pair skipped: {reason}')
+
+    def _on_pair(self, left: tuple[Any, int], right: tuple[Any, int], stamp_ns: int) -> None:
+        self._stats.pairs.tick()
+        (left_msg, left_rx), (right_msg, right_rx) = left, right
+        images = []
+        for side, msg in ((LEFT, left_msg), (RIGHT, right_msg)):
+            try:
+                images.append(self._decode(msg))
+            except ImageConversionError as exc:
+                self._reject('image', f'{_SIDES[side]} image: {exc}')
+                return
+        left_rgb, right_rgb = images
+        if left_rgb.shape != right_rgb.shape:
+            self._reject('size', f'left and right images differ in size: '
+                                 f'{left_rgb.shape[1]}x{left_rgb.shape[0]} and '
+                                 f'{right_rgb.shape[1]}x{right_rgb.shape[0]}')
+            return
+        self._image_size = image_size = (int(left_rgb.shape[1]), int(left_rgb.shape[0]))
+        try:
+            resolved = self._calibration.resolve(image_size)
+        except CameraInfoError as exc:
+            self._stats.set_calibration('', str(exc))
+            self._reject('calibration', str(exc))
+            return
+        self._stats.set_calibration(_describe(resolved))
+        self._handover.put(_Job(
+            left_rgb=left_rgb, right_rgb=right_rgb, header=copy_header(left_msg.header),
+            stamp_ns=stamp_ns, calibration=resolved, params=self._pipeline_params,
+            config=self._config, receipt_ns=max(left_rx, right_rx)))
+
+    def _publish_diagnostics(self) -> None:
+        config = self._config
+        # Whether a calibration is there now, for the size of the last pair (unchecked before
+        # the first pair).
+        try:
+            self._stats.set_calibration(_describe(self._calibration.resolve(self._image_size)))
+        except CameraInfoError as exc:
+            self._stats.set_calibration('', str(exc))
+        sync_mode = (f'approximate, tolerance {config.approximate_sync_tolerance_seconds:g} s'
+                     if config.approximate_sync else 'exact')
+        snapshot = self._stats.snapshot(handover=self._handover.counters(),
+                                        sync=self._sync.counters, sync_mode=sync_mode)
+        limits = HealthLimits(
+            expected_rate_hz=config.expected_rate_hz, rate_tolerance=config.rate_tolerance,
+            stale_timeout_s=config.stale_timeout_s,
+            min_uniformity_percent=config.min_uniformity_percent,
+            min_matches=config.min_matches, max_stamp_age_s=config.max_stamp_age_s)
+        array = to_diagnostic_array(assess(snapshot, limits), node_name=self.get_name(),
+                                    hardware_id=config.hardware_id,
+                                    stamp=self.get_clock().now().to_msg())
+        self._diagnostics_pub.publish(array)
+
+    # Worker thread ------------------------------------------------------------------------
+
+    def _run_worker(self) -> None:
+        pipeline: StereoPipeline | None = None
+        pipeline_params: PipelineParams | None = None
+        while not self._stop.is_set():
+            job = self._handover.get(timeout_s=0.1)
+            if job is None:
+                continue
+            try:
+                if pipeline is None or job.params != pipeline_params:
+                    pipeline, pipeline_params = StereoPipeline(job.params), job.params
+                self._process(pipeline, job)
+            except PipelineError as exc:
+                self._stats.failed(f'pipeline: {exc}')
+                self.get_logger().warning(f'stereo pair failed: {exc}',
+                                          throttle_duration_sec=_WARN_THROTTLE_S)
+            except Exception as exc:  # the node must outlive any one pair
+                if self._stop.is_set() or not self.context.ok():
+                    break
+                self._stats.failed(f'{type(exc).__name__}: {exc}')
+                self.get_logger().error(f'stereo pair failed: {type(exc).__name__}: {exc}',
+                                        throttle_duration_sec=_WARN_THROTTLE_S)
+
+    def _process(self, pipeline: StereoPipeline, job: _Job) -> None:
+        calibration = job.calibration.calibration
+        result = pipeline.process(job.left_rgb, job.right_rgb, calibration)
+        outputs = build_outputs(result, job.left_rgb, calibration, job.header, job.params)
+        config = job.config
+        if config.publish_depth:
+            self._depth_pub.publish(outputs.depth)
+        if config.publish_points:
+            self._points_pub.publish(outputs.points2)
+        if config.publish_disparity:
+            self._disparity_pub.publish(outputs.disparity)
+        latency_ms = (self._stats.now_ns() - job.receipt_ns) / 1e6
+        now_ns = self.get_clock().now().nanoseconds
+        stamp_age_s = (now_ns - job.stamp_ns) / 1e9 if now_ns > 0 else math.nan
+        self._stats.processed(summary_of(result), result.timings_ms, latency_ms, stamp_age_s)
+        if config.matches_image == 'always' or (
+                config.matches_image == 'auto' and self._matches_pub.get_subscription_count()):
+            m = result.matches
+            picture = draw_matches(job.left_rgb, job.right_rgb, m.left_xy, m.right_xy,
+                                   m.confidence)
+            self._matches_pub.publish(array_to_image_msg(picture, 'rgb8', job.header))
+
+    # Shutdown -----------------------------------------------------------------------------
+
+    def stop_worker(self) -> None:
+        """Stop the worker thread and wait for it; pairs still waiting are dropped."""
+        self._stop.set()
+        self._handover.close()
+        if self._worker.is_alive() and self._worker is not threading.current_thread():
+            self._worker.join(timeout=_JOIN_TIMEOUT_S)
+            if self._worker.is_alive():
+                self.get_logger().error(f'worker thread did not stop within {_JOIN_TIMEOUT_S} s')
+
+    def destroy_node(self) -> None:
+        """Stop the worker, then destroy the node."""
+        self.stop_worker()
+        super().destroy_node()
+
+
+def main(args: list[str] | None = None) -> int:
+    """Run the node until Ctrl-C or SIGTERM; return the exit code (2 for a bad configuration)."""
+    rclpy.init(args=args)
+    node: StereoDepthNode | None = None
+    code = 0
+    try:
+        node = StereoDepthNode()
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except ConfigurationError as exc:
+        get_logger(NODE_NAME).fatal(f'invalid configuration: {exc}')
+        code = 2
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return code
+
+
+if __name__ == '__main__':
+    sys.exit(main())
