@@ -21,7 +21,7 @@ SUBCOMMANDS = (
     # 'bench',
     # 'bag',
     # 'demo',
-    # 'calibrate',
+    'calibrate',
 )
 
 
