@@ -19,8 +19,8 @@ SUBCOMMANDS = (
     # 'synth',
     # 'eval',
     # 'bench',
-    # 'bag',
-    # 'demo',
+    'bag',
+    'demo',
     'calibrate',
 )
 

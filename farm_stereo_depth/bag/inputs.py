@@ -1,0 +1,239 @@
+"""What offline processing reads from a bag: which topics, and with which pipeline parameters.
+
+Topics are named as the node names them, relative to a namespace: ``left/image_rect`` and
+``right/image_rect`` (sensor_msgs/Image) or the same with ``/compressed``
+(sensor_msgs/CompressedImage, as image_transport names them), ``left/camera_info``,
+``right/camera_info``, and optionally a ground-truth depth of the left camera,
+``left/depth_gt`` (Image) or ``left/depth_gt/compressed`` (16-bit PNG, mm). When the bag has no
+left image topic in the given namespace but exactly one in some other, that namespace is used.
+
+Parameters come from a YAML file, either a flat mapping of pipeline parameters or a ROS 2
+parameters file (``node: {ros__parameters: {...}}``) such as ``config/stereo_depth.yaml``, of
+which the pipeline's parameters are taken and the node's own ones left aside.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from .errors import BagError
+from .msgtypes import CAMERA_INFO, COMPRESSED_IMAGE, IMAGE
+from .reader import BagReader
+
+__all__ = ['InputTopics', 'load_pipeline_params', 'resolve_input_topics']
+
+_IMAGE_TYPES = (IMAGE, COMPRESSED_IMAGE)
+
+
+@dataclass(frozen=True)
+class InputTopics:
+    """The topics of a bag that hold a stereo stream.
+
+    Attributes
+    ----------
+    namespace : str
+        ``''`` for the root namespace, or ``/stereo``; outputs go under it too.
+    left, right : str
+        Image topics.
+    left_type, right_type : str
+        Their message types (Image or CompressedImage).
+    left_info, right_info : str
+        CameraInfo topics.
+    depth_gt, depth_gt_type : str or None
+        Ground-truth depth topic and type, None when the bag has none.
+
+    """
+
+    namespace: str
+    left: str
+    left_type: str
+    right: str
+    right_type: str
+    left_info: str
+    right_info: str
+    depth_gt: str | None = None
+    depth_gt_type: str | None = None
+
+    @property
+    def all(self) -> list[str]:
+        """Every topic to read."""
+        topics = [self.left, self.right, self.left_info, self.right_info]
+        return topics + ([self.depth_gt] if self.depth_gt else [])
+
+    def output(self, name: str) -> str:
+        """Fully qualified name of an output topic (``depth`` -> ``/stereo/depth``)."""
+        return f'{self.namespace}/{name}'
+
+
+def _join(namespace: str, name: str) -> str:
+    if name.startswith('/'):
+        return name
+    return f'{namespace}/{name}'
+
+
+def _normalize_namespace(namespace: str) -> str:
+    ns = namespace.strip().rstrip('/')
+    if ns and not ns.startswith('/'):
+        ns = '/' + ns
+    return ns
+
+
+def _find_image(reader: BagReader, name: str, types: tuple[str, ...]) -> tuple[str, str] | None:
+    for candidate in (name, name + '/compressed'):
+        info = reader.topics.get(candidate)
+        if info is not None and info.msgtype in types:
+            return candidate, info.msgtype
+    return None
+
+
+def resolve_input_topics(reader: BagReader, *, namespace: str = '',
+                         left: str = 'left/image_rect', right: str = 'right/image_rect',
+                         left_info: str = 'left/camera_info',
+                         right_info: str = 'right/camera_info',
+                         depth_gt: str | None = 'left/depth_gt',
+                         require_depth_gt: bool = False) -> InputTopics:
+    """Find the stereo topics of a bag, raw or compressed.
+
+    Parameters
+    ----------
+    reader : BagReader
+        The open bag.
+    namespace : str
+        Namespace of relative names.
+    left, right, left_info, right_info : str
+        Topic names, relative to the namespace unless they start with ``/``; images are looked
+        for as given and with ``/compressed``.
+    depth_gt : str or None
+        Ground-truth depth topic; None to ignore ground truth.
+    require_depth_gt : bool
+        Whether a missing ground-truth topic is an error.
+
+    Raises
+    ------
+    BagError
+        Naming every topic that is missing (or of the wrong type).
+
+    """
+    ns = _normalize_namespace(namespace)
+    if not left.startswith('/') and _find_image(reader, _join(ns, left), _IMAGE_TYPES) is None:
+        suffixes = ('/' + left, '/' + left + '/compressed')
+        found = {t[: -len(s)] for t in reader.topics for s in suffixes if t.endswith(s)}
+        if len(found) == 1:
+            ns = found.pop()
+    missing = []
+    images = []
+    for name in (left, right):
+        full = _join(ns, name)
+        hit = _find_image(reader, full, _IMAGE_TYPES)
+        if hit is None:
+            missing.append(f'{full} (sensor_msgs/Image) or {full}/compressed '
+                           f'(sensor_msgs/CompressedImage)')
+        images.append(hit)
+    infos = []
+    for name in (left_info, right_info):
+        full = _join(ns, name)
+        info = reader.topics.get(full)
+        if info is None or info.msgtype != CAMERA_INFO:
+            missing.append(f'{full} (sensor_msgs/CameraInfo)')
+        infos.append(full)
+    gt = None
+    if depth_gt is not None:
+        full = _join(ns, depth_gt)
+        gt = _find_image(reader, full, _IMAGE_TYPES)
+        if gt is None and require_depth_gt:
+            missing.append(f'{full} or {full}/compressed (ground-truth depth)')
+    if missing:
+        have = ', '.join(f'{t.name} ({t.msgtype})' for t in reader.topics.values()) or 'none'
+        msg = f'{reader.path}: topic(s) missing from the bag: {"; ".join(missing)}. It has: {have}'
+        raise BagError(msg)
+    assert images[0] is not None and images[1] is not None
+    return InputTopics(
+        namespace=ns, left=images[0][0], left_type=images[0][1], right=images[1][0],
+        right_type=images[1][1], left_info=infos[0], right_info=infos[1],
+        depth_gt=gt[0] if gt else None, depth_gt_type=gt[1] if gt else None)
+
+
+def _ros_parameters(doc: Mapping[str, Any]) -> Mapping[str, Any] | None:
+    """Return the ``ros__parameters`` of a ROS 2 parameters file, None for a flat mapping."""
+    nodes = {k: v for k, v in doc.items()
+             if isinstance(v, Mapping) and 'ros__parameters' in v}
+    if not nodes:
+        return None
+    if len(nodes) == 1:
+        return dict(next(iter(nodes.values()))['ros__parameters'])
+    for name in ('stereo_depth_node', '/stereo_depth_node', '/**'):
+        if name in nodes:
+            return dict(nodes[name]['ros__parameters'])
+    msg = (f'parameters file has several nodes ({", ".join(nodes)}); expected one, or one named '
+           f'stereo_depth_node')
+    raise BagError(msg)
+
+
+def load_pipeline_params(path: str | Path | None = None, *,
+                         method: str | None = None) -> Any:
+    """Read pipeline parameters from a YAML file, then apply ``method``.
+
+    Parameters
+    ----------
+    path : path, optional
+        A flat mapping of pipeline parameters, or a ROS 2 parameters file; defaults when None.
+    method : str, optional
+        Overrides the file's ``method``.
+
+    Returns
+    -------
+    PipelineParams
+
+    Raises
+    ------
+    BagError
+        If the file cannot be read, is not a mapping, names unknown parameters, or a value is
+        refused by the pipeline.
+
+    """
+    import yaml
+
+    from ..pipeline import ParameterError, PipelineParams, parameter_specs
+
+    values: dict[str, Any] = {}
+    if path is not None:
+        try:
+            doc = yaml.safe_load(Path(path).read_text(encoding='utf-8'))
+        except OSError as exc:
+            msg = f'cannot read parameters file {path}: {exc.strerror}'
+            raise BagError(msg) from None
+        except yaml.YAMLError as exc:
+            text = ' '.join(str(exc).split())
+            msg = f'parameters file {path} is not valid YAML: {text}'
+            raise BagError(msg) from None
+        if doc is None:
+            doc = {}
+        if not isinstance(doc, Mapping):
+            msg = f'parameters file {path} must hold a mapping, got {type(doc).__name__}'
+            raise BagError(msg)
+        ros = _ros_parameters(doc)
+        pipeline_names = {spec.name for spec in parameter_specs()}
+        if ros is not None:
+            from ..ros.node_params import node_param_specs
+
+            node_names = {spec.name for spec in node_param_specs()} | {'use_sim_time'}
+            unknown = sorted(k for k in ros if k not in pipeline_names and k not in node_names)
+            values = {k: v for k, v in ros.items() if k in pipeline_names}
+        else:
+            unknown = sorted(k for k in doc if k not in pipeline_names)
+            values = dict(doc)
+        if unknown:
+            msg = (f'parameters file {path}: unknown parameter(s) {", ".join(unknown)}; expected '
+                   f'pipeline parameters such as {", ".join(sorted(pipeline_names)[:4])} ...')
+            raise BagError(msg)
+    if method is not None:
+        values['method'] = method
+    try:
+        return PipelineParams.from_mapping(values)
+    except ParameterError as exc:
+        where = f'parameters file {path}: ' if path is not None else ''
+        msg = f'{where}{exc}'
+        raise BagError(msg) from None

@@ -1,0 +1,55 @@
+"""The demo on a small bag: the node in a subprocess, outputs recorded and measured."""
+
+from __future__ import annotations
+
+import math
+
+from farm_stereo_depth.bag.accuracy import Accuracy
+from farm_stereo_depth.bag.demo import DemoOptions, DemoSummary, _judge, run_demo
+from farm_stereo_depth.bag.frames import FrameRecord, read_frames_csv
+from farm_stereo_depth.bag.reader import BagReader
+
+
+def test_demo_replays_records_and_measures(stereo_bag, tmp_path):
+    bag = stereo_bag(frames=6, rate_hz=5.0)
+    out = tmp_path / 'demo'
+    summary = run_demo(DemoOptions(bag=bag, out_dir=out, drain_s=2.0))
+    assert summary.ok, summary.lines()
+    assert summary.pairs_in == 6
+    depth_count = summary.recorded['/depth']
+    assert 1 <= depth_count <= 6
+    assert summary.recorded['/points2'] == depth_count
+    with BagReader(out / 'bag') as recorded:
+        assert recorded.topics['/depth'].message_count == depth_count
+    rows = read_frames_csv(out / 'frames.csv')
+    assert len(rows) == depth_count
+    for row in rows:
+        assert float(row['match_accuracy_percent']) > 95.0
+        assert float(row['depth_abs_error_median_percent']) < 1.0
+        assert float(row['latency_ms']) > 0
+    assert (out / 'report.png').stat().st_size > 10_000
+    assert 'ready' in (out / 'node.log').read_text()
+    text = '\n'.join(summary.lines())
+    assert 'pairs in: 6 published' in text and 'passed' in text
+
+
+def _record(accuracy_percent, error_percent):
+    record = FrameRecord(index=0, stamp_ns=0, matches=100)
+    record.accuracy = Accuracy(100, accuracy_percent, error_percent, error_percent, 50.0,
+                               error_percent)
+    return record
+
+
+def test_demo_fails_without_outputs_or_with_poor_accuracy(tmp_path):
+    options = DemoOptions(bag=tmp_path, out_dir=tmp_path)
+    empty = DemoSummary(options=options)
+    _judge(empty)
+    assert not empty.ok and 'no depth' in empty.failures[0]
+
+    poor = DemoSummary(options=options, records=[_record(40.0, 30.0)])
+    _judge(poor)
+    assert len(poor.failures) == 2
+
+    good = DemoSummary(options=options, records=[_record(97.0, 1.0)])
+    _judge(good)
+    assert good.ok and math.isnan(good.output_rate_hz)
