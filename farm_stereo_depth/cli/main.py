@@ -16,8 +16,8 @@ __all__ = ['build_parser', 'main']
 
 SUBCOMMANDS = (
     'pair',
-    # 'synth',
-    # 'eval',
+    'synth',
+    'eval',
     # 'bench',
     'bag',
     'demo',

@@ -1,0 +1,123 @@
+"""``farm-stereo eval``: every method over the synthetic suite, as the paper's tables."""
+
+from __future__ import annotations
+
+import argparse
+import math
+from pathlib import Path
+import sys
+import time
+from typing import Any
+
+__all__ = ['register', 'run']
+
+_METHODS = ('improved', 'paper', 'sift', 'sgbm')
+
+
+def _positive(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f'must be a positive integer, got {text!r}') from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f'must be a positive integer, got {value}')
+    return value
+
+
+def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    """Add the ``eval`` subcommand."""
+    parser = subparsers.add_parser(
+        'eval', help="run every method over the synthetic suite and write the paper's tables",
+        description="Render the synthetic suite (60 pairs shaped like the paper's: straight 30, "
+        'curve 18, ramp 12; sunny, partly cloudy, cloudy 20 each; plus 6 watery pairs), run '
+        'every method on each pair and write results.md, results.json and figures into the '
+        'output directory.')
+    parser.add_argument('--quick', action='store_true',
+                        help='four pairs instead of the whole suite (about a minute)')
+    parser.add_argument('--methods', nargs='+', choices=_METHODS, default=list(_METHODS),
+                        metavar='METHOD', help=f'methods to run (default: {" ".join(_METHODS)})')
+    parser.add_argument('--set', action='append', default=[], metavar='NAME=VALUE',
+                        dest='overrides', help='pipeline parameter for every method '
+                        '(repeatable), e.g. --set energy_min_ratio=0.4')
+    parser.add_argument('--limit', type=_positive, default=None, metavar='N',
+                        help='only the first N pairs of the suite')
+    parser.add_argument('--no-figures', action='store_true', help='tables only')
+    parser.add_argument('--out', required=True, type=Path, metavar='DIR',
+                        help='output directory (created if needed)')
+    parser.set_defaults(func=run)
+
+
+def _overrides(items: list[str]) -> dict[str, Any]:
+    import yaml
+
+    values: dict[str, Any] = {}
+    for item in items:
+        name, sep, text = item.partition('=')
+        if not sep or not name:
+            msg = f'--set wants NAME=VALUE, got {item!r}'
+            raise ValueError(msg)
+        if name == 'method':
+            raise ValueError('--set cannot change the method: use --methods')
+        values[name] = yaml.safe_load(text)
+    return values
+
+
+def _progress(done: int, total: int, name: str, started: float) -> None:
+    if not sys.stderr.isatty():
+        return
+    elapsed = time.perf_counter() - started
+    eta = elapsed / done * (total - done)
+    print(f'\r{done}/{total} {name:<28} {elapsed:5.0f} s, about {eta:4.0f} s left',
+          end='' if done < total else '\n', file=sys.stderr, flush=True)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run the evaluation; return the exit code."""
+    from ..evaluation import (
+        EvaluationError,
+        evaluate,
+        paper_suite,
+        quick_suite,
+        targets,
+        write_figures,
+        write_report,
+    )
+    from ..evaluation.tables import summarize
+    from ..pipeline import ParameterError, PipelineParams
+
+    out = Path(args.out)
+    if out.exists() and not out.is_dir():
+        print(f'farm-stereo eval: error: --out {out} exists and is not a directory',
+              file=sys.stderr)
+        return 2
+    try:
+        overrides = _overrides(args.overrides)
+        params = {m: PipelineParams.from_mapping({**overrides, 'method': m})
+                  for m in args.methods}
+    except (ValueError, ParameterError) as error:
+        print(f'farm-stereo eval: error: {error}', file=sys.stderr)
+        return 2
+    scenes = quick_suite() if args.quick else paper_suite()
+    if args.limit is not None:
+        scenes = scenes[:args.limit]
+    started = time.perf_counter()
+    try:
+        result = evaluate(scenes, args.methods, params=params,
+                          progress=lambda d, t, n: _progress(d, t, n, started))
+        figures = [] if args.no_figures else write_figures(result, out)
+        write_report(result, out, figures=[p.name for p in figures])
+    except EvaluationError as error:
+        print(f'farm-stereo eval: error: {error}', file=sys.stderr)
+        return 1
+    paper = [r for r in result.records if r.group == 'paper'] or result.records
+    print(f'{len(scenes)} pairs in {result.elapsed_s:.0f} s (rendering {result.render_s:.0f} s)'
+          f'; results in {out}')
+    for method in args.methods:
+        s = summarize(paper, method)
+        accuracy = s.accuracy.get(1.0, math.nan)
+        print(f'  {method:9s} accuracy (1 px) {100 * accuracy:6.2f} %  matches {s.matches:6.0f}'
+              f'  uniformity {s.uniformity_left:5.1f} %  {s.time_ms:6.0f} ms')
+    for target in targets(result):
+        print(f'  target {target.name}: {target.measured} (wanted {target.wanted}) '
+              f'{"holds" if target.holds else "does NOT hold"}')
+    return 0

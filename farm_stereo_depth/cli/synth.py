@@ -1,0 +1,77 @@
+"""``farm-stereo synth``: render one synthetic farm-road stereo pair with its ground truth."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+import sys
+
+__all__ = ['register', 'run']
+
+_ROADS = ('straight', 'curve', 'ramp')
+_WEATHERS = ('sunny', 'partly_cloudy', 'cloudy', 'watery')
+_HORIZONS = ('open', 'trees', 'hedge')
+
+
+def _seed(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f'must be a non-negative integer, got {text!r}') from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f'must be a non-negative integer, got {value}')
+    return value
+
+
+def _position(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f'must be a number of metres, got {text!r}') from None
+    if not 0.0 <= value <= 100000.0:
+        raise argparse.ArgumentTypeError(f'must be in [0, 100000] m, got {value}')
+    return value
+
+
+def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    """Add the ``synth`` subcommand."""
+    parser = subparsers.add_parser(
+        'synth', help='render a synthetic farm-road stereo pair with exact ground truth',
+        description='Render a synthetic farm-road stereo pair and write left.png, right.png, '
+        'depth_gt.npy (m, NaN = none), disparity_gt.npy (px), left.yaml and right.yaml '
+        '(ROS camera_info) and preview.png into the output directory.')
+    parser.add_argument('--road', choices=_ROADS, default='straight', help='road shape')
+    parser.add_argument('--weather', choices=_WEATHERS, default='sunny', help='weather')
+    parser.add_argument('--seed', type=_seed, default=0, help='seed of the scene (default 0)')
+    parser.add_argument('--position', type=_position, default=0.0, metavar='M',
+                        help='distance driven along the track, m (default 0)')
+    parser.add_argument('--horizon', choices=_HORIZONS, default=None,
+                        help='what closes the view (default: chosen by the seed)')
+    parser.add_argument('--no-noise', action='store_true',
+                        help='no blur, noise or gain/offset difference (exact images)')
+    parser.add_argument('--out', required=True, type=Path, metavar='DIR',
+                        help='output directory (created if needed)')
+    parser.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Render the pair and write it; return the exit code."""
+    from ..synthetic import SceneSpec, SyntheticError, render_scene, write_scene
+
+    out = Path(args.out)
+    if out.exists() and not out.is_dir():
+        print(f'farm-stereo synth: error: --out {out} exists and is not a directory',
+              file=sys.stderr)
+        return 2
+    try:
+        spec = SceneSpec(road=args.road, weather=args.weather, seed=args.seed,
+                         noise=not args.no_noise, position_m=args.position,
+                         horizon=args.horizon)
+        scene = render_scene(spec)
+        paths = write_scene(scene, out)
+    except SyntheticError as error:
+        print(f'farm-stereo synth: error: {error}', file=sys.stderr)
+        return 1
+    seconds = scene.timings_ms['total'] / 1000.0
+    print(f'{spec.label()}: rendered in {seconds:.2f} s, wrote {len(paths)} files to {out}')
+    return 0

@@ -1,0 +1,218 @@
+"""Running every method over the suite: render each scene once, judge every method on it.
+
+Only the pair being evaluated is held in memory; what is kept per scene and method is a small
+:class:`MethodRecord`, plus a sample of matched-point depths for the error-against-distance
+figure and, for one scene, what the figures of matches, uniformity and depth maps need.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+import math
+import time
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ..pipeline import METHODS, PipelineParams, PipelineResult, StereoPipeline
+from ..synthetic import StereoScene, render_scene
+from .errors import EvaluationError
+from .metrics import (
+    DenseErrors,
+    PointError,
+    block_uniformity,
+    both_views,
+    dense_errors,
+    depth_accuracy,
+    matching_accuracy,
+    point_errors,
+    sample_at,
+)
+from .suite import SuiteScene
+
+__all__ = ['EvaluationRun', 'FigureMethod', 'FigureScene', 'MethodRecord', 'evaluate']
+
+_DISTANCE_SAMPLE = 1500
+_FIGURE_MATCH_LINES = 400
+
+
+@dataclass(frozen=True)
+class MethodRecord:
+    """What one method did on one scene (every figure of Tables 2-5 and the dense table)."""
+
+    scene: str
+    group: str
+    road: str
+    weather: str
+    method: str
+    features_left: int
+    features_right: int
+    uniformity_left: float
+    uniformity_right: float
+    match_uniformity: float
+    time_ms: float
+    initial_matches: int
+    matches: int
+    judged: int
+    accuracy: dict[float, float]
+    depth_within_2pct: float
+    depth_counted: int
+    dense_road: DenseErrors
+    dense_all: DenseErrors
+    points: list[PointError]
+    render_ms: float
+
+
+@dataclass(frozen=True)
+class FigureMethod:
+    """One method's result on the figure scene."""
+
+    left_xy: NDArray[np.float32]
+    right_xy: NDArray[np.float32]
+    correct: NDArray[np.bool_]
+    block_counts: NDArray[np.int64]
+    depth_m: NDArray[np.float32]
+
+
+@dataclass
+class FigureScene:
+    """The scene the figures show, with every method's result on it."""
+
+    name: str
+    left: NDArray[np.uint8]
+    right: NDArray[np.uint8]
+    depth_gt_m: NDArray[np.float32]
+    max_range_m: float
+    methods: dict[str, FigureMethod] = field(default_factory=dict)
+
+
+@dataclass
+class EvaluationRun:
+    """Everything an evaluation produced."""
+
+    methods: tuple[str, ...]
+    records: list[MethodRecord]
+    distance_truth_m: dict[str, NDArray[np.float32]]
+    distance_depth_m: dict[str, NDArray[np.float32]]
+    figure: FigureScene | None
+    elapsed_s: float
+    render_s: float
+
+
+def _judge(scene: StereoScene, suite_scene: SuiteScene, method: str,
+           result: PipelineResult, render_ms: float) -> MethodRecord:
+    matches = result.matches
+    width, height = result.image_size
+    accuracy = matching_accuracy(matches.left_xy, matches.disparity_px, scene.disparity_any_px)
+    truth_depth = sample_at(scene.depth_gt_m, matches.left_xy)
+    within, counted = depth_accuracy(matches.depth_m, truth_depth)
+    match_uniformity, _ = block_uniformity(matches.left_xy, width=width, height=height)
+    visible = both_views(scene.depth_gt_m, scene.disparity_gt_px, scene.right_depth_gt_m)
+    return MethodRecord(
+        scene=suite_scene.name, group=suite_scene.group, road=scene.road,
+        weather=scene.weather, method=method, features_left=int(result.left_points.shape[0]),
+        features_right=int(result.right_points.shape[0]),
+        uniformity_left=float(result.uniformity_left.percent),
+        uniformity_right=float(result.uniformity_right.percent),
+        match_uniformity=match_uniformity, time_ms=float(result.timings_ms.get('total', math.nan)),
+        initial_matches=int(result.initial_match_count), matches=matches.count,
+        judged=accuracy.judged, accuracy=accuracy.within, depth_within_2pct=within,
+        depth_counted=counted,
+        dense_road=dense_errors(result.disparity_px, scene.disparity_gt_px,
+                                scene.road_mask & visible),
+        dense_all=dense_errors(result.disparity_px, scene.disparity_gt_px, visible),
+        points=point_errors(scene.marked_points, result.depth_m, matches.left_xy,
+                            matches.depth_m),
+        render_ms=render_ms)
+
+
+def _figure_method(scene: StereoScene, result: PipelineResult,
+                   rng: np.random.Generator) -> FigureMethod:
+    matches = result.matches
+    truth = sample_at(scene.disparity_any_px, matches.left_xy)
+    with np.errstate(invalid='ignore'):
+        correct = np.abs(matches.disparity_px - truth) <= 1.0
+    pick = np.arange(matches.count)
+    if pick.size > _FIGURE_MATCH_LINES:
+        pick = np.sort(rng.choice(pick, _FIGURE_MATCH_LINES, replace=False))
+    _, counts = block_uniformity(result.left_points, width=result.image_size[0],
+                                 height=result.image_size[1])
+    return FigureMethod(left_xy=matches.left_xy[pick], right_xy=matches.right_xy[pick],
+                        correct=np.asarray(correct[pick], bool), block_counts=counts,
+                        depth_m=result.depth_m)
+
+
+def evaluate(scenes: Sequence[SuiteScene], methods: Sequence[str] = METHODS, *,
+             params: Mapping[str, PipelineParams] | None = None, figure_scene: int = 0,
+             progress: Callable[[int, int, str], None] | None = None) -> EvaluationRun:
+    """Render every scene once and run every method on it.
+
+    Parameters
+    ----------
+    scenes : sequence of SuiteScene
+        The suite.
+    methods : sequence of str
+        Methods of :data:`METHODS`, in the order of the tables.
+    params : mapping of method to PipelineParams, optional
+        Parameters per method (default: the defaults with ``method`` set).
+    figure_scene : int
+        Index of the scene the figures show (-1: none).
+    progress : callable (done, total, scene name), optional
+        Called after each scene.
+
+    Raises
+    ------
+    EvaluationError
+        If a method is unknown or there is no scene.
+
+    """
+    methods = tuple(methods)
+    unknown = [m for m in methods if m not in METHODS]
+    if unknown or not methods:
+        msg = f'unknown method(s) {unknown or methods}: choose from {", ".join(METHODS)}'
+        raise EvaluationError(msg)
+    if not scenes:
+        raise EvaluationError('the suite has no scene')
+    chosen = dict(params or {})
+    pipelines = {}
+    for method in methods:
+        p = chosen.get(method, PipelineParams()).with_changes(method=method)
+        pipelines[method] = p
+    start = time.perf_counter()
+    render_s = 0.0
+    records: list[MethodRecord] = []
+    truths: dict[str, list[NDArray[np.float32]]] = {m: [] for m in methods}
+    depths: dict[str, list[NDArray[np.float32]]] = {m: [] for m in methods}
+    figure: FigureScene | None = None
+    rng = np.random.default_rng(0)
+    for index, suite_scene in enumerate(scenes):
+        mark = time.perf_counter()
+        scene = render_scene(suite_scene.spec)
+        render_ms = 1e3 * (time.perf_counter() - mark)
+        render_s += render_ms / 1e3
+        if index == figure_scene:
+            figure = FigureScene(name=suite_scene.name, left=scene.left, right=scene.right,
+                                 depth_gt_m=scene.depth_gt_m,
+                                 max_range_m=scene.spec.rig.max_range_m)
+        for method in methods:
+            # A fresh pipeline per scene: the scenes are not frames of one drive.
+            result = StereoPipeline(pipelines[method]).process(scene.left, scene.right,
+                                                               scene.calibration)
+            records.append(_judge(scene, suite_scene, method, result, render_ms))
+            matches = result.matches
+            truth = sample_at(scene.depth_gt_m, matches.left_xy).astype(np.float32)
+            pick = np.flatnonzero(np.isfinite(truth))
+            if pick.size > _DISTANCE_SAMPLE:
+                pick = np.sort(rng.choice(pick, _DISTANCE_SAMPLE, replace=False))
+            truths[method].append(truth[pick])
+            depths[method].append(matches.depth_m[pick])
+            if figure is not None and index == figure_scene:
+                figure.methods[method] = _figure_method(scene, result, rng)
+        if progress is not None:
+            progress(index + 1, len(scenes), suite_scene.name)
+    return EvaluationRun(
+        methods=methods, records=records,
+        distance_truth_m={m: np.concatenate(truths[m]) for m in methods},
+        distance_depth_m={m: np.concatenate(depths[m]) for m in methods},
+        figure=figure, elapsed_s=time.perf_counter() - start, render_s=render_s)

@@ -1,0 +1,54 @@
+"""``farm-stereo eval --quick`` runs every method and writes the tables and figures."""
+
+import argparse
+import json
+
+import pytest
+
+from farm_stereo_depth.cli import eval as eval_cli
+from farm_stereo_depth.evaluation import FIGURE_FILES
+
+
+def _run(argv):
+    parser = argparse.ArgumentParser(prog='farm-stereo')
+    eval_cli.register(parser.add_subparsers(dest='command', required=True))
+    args = parser.parse_args(['eval', *argv])
+    return args.func(args)
+
+
+def test_eval_quick_writes_results(tmp_path, capsys):
+    out = tmp_path / 'eval'
+    assert _run(['--quick', '--out', str(out)]) == 0
+    for name in ('results.md', 'results.json', *FIGURE_FILES):
+        assert (out / name).stat().st_size > 500, name
+    results = json.loads((out / 'results.json').read_text())
+    assert results['methods'] == ['improved', 'paper', 'sift', 'sgbm']
+    assert results['scenes'] == 4
+    assert len(results['records']) == 16
+    summary = results['summary']['paper']
+    for method in results['methods']:
+        row = summary[method]
+        assert 0.0 <= row['accuracy']['1.0'] <= 1.0
+        assert row['accuracy']['0.5'] <= row['accuracy']['1.0'] <= row['accuracy']['2.0']
+        assert row['uniformity_left'] is not None and row['matches'] > 0
+    # The improved method beats the paper's as printed on these scenes.
+    assert summary['improved']['accuracy']['1.0'] > summary['paper']['accuracy']['1.0']
+    assert {t['name'] for t in results['targets']} >= {'matches per pair'}
+    markdown = (out / 'results.md').read_text()
+    for heading in ('Table 2', 'Table 3', 'Table 4', 'Table 5', 'Dense maps', 'Watery'):
+        assert heading in markdown
+    assert 'improved' in capsys.readouterr().out
+
+
+def test_eval_refuses_bad_input(tmp_path, capsys):
+    target = tmp_path / 'file'
+    target.write_text('x')
+    assert _run(['--quick', '--out', str(target)]) == 2
+    assert 'not a directory' in capsys.readouterr().err
+    assert _run(['--quick', '--set', 'energy_min_ratio=7', '--out', str(tmp_path / 'a')]) == 2
+    err = capsys.readouterr().err
+    assert err.count('\n') == 1 and 'energy_min_ratio' in err
+    assert not (tmp_path / 'a').exists()
+    assert _run(['--set', 'nonsense', '--out', str(tmp_path / 'b')]) == 2
+    with pytest.raises(SystemExit):
+        _run(['--methods', 'magic', '--out', str(tmp_path / 'c')])
