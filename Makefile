@@ -10,7 +10,7 @@ export RMW_IMPLEMENTATION ?= rmw_fastrtps_cpp
 export MPLBACKEND ?= Agg
 export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
 
-.PHONY: venv test lint typecheck pytest bench demo clean
+.PHONY: venv test lint typecheck pytest bench soak demo clean
 
 venv: $(STAMP)
 
@@ -34,6 +34,9 @@ test: lint pytest
 
 bench: venv
 	$(PY) -m farm_stereo_depth.cli.main bench
+
+soak: venv
+	$(PY) -m farm_stereo_depth.ros.soak --duration 600
 
 demo: venv
 	$(PY) -m farm_stereo_depth.cli.main demo --out out/demo

@@ -27,6 +27,15 @@
     # pairs waiting for the worker; a newer pair displaces the oldest, counted as dropped (1: the
     # newest pair wins) [1 .. 16]
     max_pending_pairs: 1
+    # a pair that arrives while there is no calibration (camera_info a few ms after the first
+    # image) is held this long for one, or until a newer pair comes; then it is rejected and
+    # counted, s (0: reject at once) [0 .. 10]
+    calibration_wait_s: 0.5
+    # undistort and rectify the images with the camera models of their CameraInfo (or camera_info
+    # files) before the pipeline: true; false (the images are rectified already); auto: true when
+    # both image topics end in image_raw (after remapping) (one of: auto, true, false)
+    # (read-only: set at start-up)
+    rectify: 'auto'
     # camera_info: from left/camera_info and right/camera_info; file: from left_camera_info_file
     # and right_camera_info_file; parameters: from fx_px, fy_px, cx_px, cy_px, baseline_m; auto:
     # the first of these that gives a calibration (one of: auto, camera_info, file, parameters)
@@ -56,7 +65,7 @@
     # subscribes; always; never (one of: auto, always, never)
     matches_image: 'auto'
     # history depth of the output publishers (reliable) [1 .. 100] (read-only: set at start-up)
-    output_qos_depth: 2
+    output_qos_depth: 5
     # period of /diagnostics, s [0.1 .. 60] (read-only: set at start-up)
     diagnostics_period_s: 1.0
     # hardware_id of the diagnostic statuses

@@ -227,9 +227,10 @@ _POOL_WORKER: PairWorker | None = None
 
 
 def init_pool_worker(params_dict: dict[str, Any], node_name: str) -> None:
-    """Set up a worker process (Ctrl-C is left to the parent, which stops the pool)."""
+    """Set up a worker process (SIGINT and SIGTERM are left to the parent, which stops it)."""
     global _POOL_WORKER
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)
     from ..pipeline import PipelineParams
 
     _POOL_WORKER = PairWorker(PipelineParams.from_mapping(params_dict), node_name)

@@ -18,20 +18,26 @@ Nothing is skipped silently: images that found no partner, pairs that could not 
 (with their reason) and messages whose header cannot be read are counted in the
 :class:`ProcessSummary`. A bag that turns out truncated or corrupt stops the reading there: every
 pair read before the fault is processed and written, and the fault is in the summary. Ctrl-C
-stops cleanly: the output bag is closed and readable, with every pair finished so far.
+(SIGINT) and SIGTERM stop cleanly: the output bag is closed and readable, with every pair
+finished so far; a second signal while the outputs are closed is ignored, so that it cannot
+break them.
 """
 
 from __future__ import annotations
 
 from collections import Counter, OrderedDict, deque
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 import concurrent.futures
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 import math
 import multiprocessing
 from pathlib import Path
 import shutil
+import signal
+import threading
 import time
+from types import FrameType
 from typing import Any
 
 from .errors import BagError
@@ -130,6 +136,7 @@ class ProcessSummary:
     records: list[FrameRecord] = field(default_factory=list)
     fault: str | None = None
     interrupted: bool = False
+    interrupted_by: str = ''
     wall_s: float = 0.0
     workers: int = 1
 
@@ -172,7 +179,8 @@ class ProcessSummary:
         if self.fault:
             out.append(f'  stopped by a fault in the input: {self.fault}')
         if self.interrupted:
-            out.append('  interrupted: the output holds the pairs finished before Ctrl-C')
+            by = self.interrupted_by or 'SIGINT'
+            out.append(f'  interrupted by {by}: the output holds the pairs finished before it')
         return out
 
     def measure_lines(self) -> list[str]:
@@ -409,6 +417,35 @@ class _Run:
         return counters.left_unmatched + waiting[0], counters.right_unmatched + waiting[1]
 
 
+class _Terminated(KeyboardInterrupt):
+    """SIGTERM, raised where Ctrl-C would raise KeyboardInterrupt."""
+
+
+@contextmanager
+def _stop_signals(summary: ProcessSummary) -> Iterator[None]:
+    """Turn the first SIGINT or SIGTERM into KeyboardInterrupt; ignore the ones after it.
+
+    On the main thread only (elsewhere signals cannot be handled); the previous handlers come
+    back on exit.
+    """
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def handler(signum: int, frame: FrameType | None) -> None:
+        if summary.interrupted_by:
+            return  # stopping already: let the outputs close
+        summary.interrupted_by = signal.Signals(signum).name
+        raise _Terminated if signum == signal.SIGTERM else KeyboardInterrupt
+
+    previous = {sig: signal.signal(sig, handler) for sig in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        yield
+    finally:
+        for sig, old in previous.items():
+            signal.signal(sig, old)
+
+
 def process_bag(bag: str | Path, out_dir: str | Path,
                 options: ProcessOptions | None = None) -> ProcessSummary:
     """Process every stereo pair of a bag; write an output bag, ``frames.csv`` and a report.
@@ -426,7 +463,8 @@ def process_bag(bag: str | Path, out_dir: str | Path,
     -------
     ProcessSummary
         With ``fault`` set when the input turned out truncated or corrupt, and ``interrupted``
-        after Ctrl-C; the outputs hold every pair finished before.
+        (``interrupted_by``: ``SIGINT`` or ``SIGTERM``) after Ctrl-C or SIGTERM; the outputs
+        hold every pair finished before.
 
     Raises
     ------
@@ -453,42 +491,47 @@ def process_bag(bag: str | Path, out_dir: str | Path,
                        reader.topics[topics.right].message_count)
         progress = ProgressBar(expected or None, unit='pairs', enabled=options.progress)
         snapshot_indices = set(pick_snapshot_indices(expected, options.snapshots))
-        writer = BagWriter(summary.bag)
-        writer.open()
-        run: _Run | None = None
-        try:
-            for name, msgtype in OUTPUT_TOPICS:
-                writer.add_topic(topics.output(name) if not name.startswith('/') else name,
-                                 msgtype)
-            run = _Run(reader, topics, writer, options, params, summary, progress,
-                       snapshot_indices)
+        with _stop_signals(summary):
+            writer = BagWriter(summary.bag)
+            writer.open()
+            run: _Run | None = None
             try:
+                for name, msgtype in OUTPUT_TOPICS:
+                    writer.add_topic(topics.output(name) if not name.startswith('/') else name,
+                                     msgtype)
+                run = _Run(reader, topics, writer, options, params, summary, progress,
+                           snapshot_indices)
                 try:
-                    run.read()
-                except BagError as exc:
-                    summary.fault = str(exc)
-                try:
-                    run.finish()
-                except BagError as exc:
-                    summary.fault = str(exc)
-            except KeyboardInterrupt:
+                    try:
+                        run.read()
+                    except BagError as exc:
+                        summary.fault = str(exc)
+                    try:
+                        run.finish()
+                    except BagError as exc:
+                        summary.fault = str(exc)
+                except KeyboardInterrupt:
+                    summary.interrupted = True
+                    summary.interrupted_by = summary.interrupted_by or 'SIGINT'
+                    run.cancel()
+            except KeyboardInterrupt:  # before the first pair (starting the workers)
                 summary.interrupted = True
-                run.cancel()
-        finally:
-            try:
-                if run is not None:
-                    run.close()
-                    summary.unpaired_left, summary.unpaired_right = run.unpaired()
+                summary.interrupted_by = summary.interrupted_by or 'SIGINT'
             finally:
-                progress.close()
-                writer.close()
-                summary.written = dict(writer.counts)
-                summary.wall_s = time.monotonic() - started
-                write_frames_csv(summary.frames_csv, summary.records)
-                if options.report and summary.records and run is not None:
-                    write_report(summary.report, summary.records,
-                                 sorted(run.snapshots, key=lambda s: s.index),
-                                 title=f'farm_stereo_depth: {Path(bag).name} '
-                                 f'({params.method})',
-                                 lines=[line.strip() for line in summary.measure_lines()])
+                try:
+                    if run is not None:
+                        run.close()
+                        summary.unpaired_left, summary.unpaired_right = run.unpaired()
+                finally:
+                    progress.close()
+                    writer.close()
+                    summary.written = dict(writer.counts)
+                    summary.wall_s = time.monotonic() - started
+                    write_frames_csv(summary.frames_csv, summary.records)
+                    if options.report and summary.records and run is not None:
+                        write_report(summary.report, summary.records,
+                                     sorted(run.snapshots, key=lambda s: s.index),
+                                     title=f'farm_stereo_depth: {Path(bag).name} '
+                                     f'({params.method})',
+                                     lines=[line.strip() for line in summary.measure_lines()])
     return summary

@@ -7,9 +7,11 @@ from that file.
 
 An MCAP file whose end is missing (truncated: a recorder that lost power) cannot be opened
 through its index. It is then read as a stream of records, up to the last complete one, and
-iterating over it raises :class:`BagError` at the fault, after every message before it. Every
-other fault (unreadable file, corrupt record, bad metadata) raises :class:`BagError` naming the
-file and the problem, where it is met.
+iterating over it raises :class:`BagError` at the fault, after every message before it. A
+truncated sqlite3 file is read in the same way, through a repaired copy
+(:mod:`.sqlite_salvage`): its messages up to the first missing page. Every other fault
+(unreadable file, corrupt record, bad metadata) raises :class:`BagError` naming the file and the
+problem, where it is met.
 """
 
 from __future__ import annotations
@@ -23,6 +25,7 @@ from types import TracebackType
 from typing import Any, NamedTuple
 
 from .errors import BagError
+from .sqlite_salvage import SqliteSalvage
 
 __all__ = ['BagMessage', 'BagReader', 'TopicInfo']
 
@@ -120,6 +123,7 @@ class BagReader:
         self.path = Path(path)
         self._reader: Any = None
         self._salvage: _Salvage | None = None
+        self._sqlite: SqliteSalvage | None = None
         self._errors = _read_errors()
         self.storage = ''
         self.topics: dict[str, TopicInfo] = {}
@@ -150,8 +154,13 @@ class BagReader:
             reader = Reader(target)
             reader.open()
         except self._errors as exc:
+            database = self._sqlite_file(target)
+            if database is not None:
+                self._open_sqlite_salvage(database, exc)
+                return
             if not self._is_mcap(target):
-                msg = f'{self.path}: cannot read bag ({_describe(exc)})'
+                msg = (f'{self.path}: cannot read bag ({_describe(exc)}); expected a rosbag2 bag '
+                       f'(metadata.yaml with an .mcap or .db3 file, or such a file)')
                 raise BagError(msg) from None
             file = target if target.is_file() else sorted(target.glob('*.mcap'))[0]
             try:
@@ -223,6 +232,35 @@ class BagReader:
             return 'mcap' if target.suffix == '.mcap' else 'sqlite3'
         return 'mcap' if any(target.glob('*.mcap')) else 'sqlite3'
 
+    @staticmethod
+    def _sqlite_file(target: Path) -> Path | None:
+        """Return the one .db3 file of ``target`` if it is an sqlite3 bag, else ``None``."""
+        if target.is_file():
+            return target if target.suffix == '.db3' else None
+        files = sorted(target.glob('*.db3'))
+        return files[0] if len(files) == 1 and not any(target.glob('*.mcap')) else None
+
+    def _open_sqlite_salvage(self, file: Path, cause: BaseException) -> None:
+        try:
+            salvage = SqliteSalvage.open(file)
+        except BagError as exc:
+            msg = (f'{self.path}: cannot read bag ({_describe(cause)}; {exc}); expected a '
+                   f'rosbag2 bag (metadata.yaml with an .mcap or .db3 file, or such a file)')
+            raise BagError(msg) from None
+        if salvage.message_count == 0:
+            salvage.close()
+            msg = (f'{self.path}: cannot read bag ({_describe(cause)}; no message of it can be '
+                   f'read: {salvage.problem})')
+            raise BagError(msg)
+        self._sqlite = salvage
+        self.topics = {name: TopicInfo(name, t.msgtype, t.message_count,
+                                       _parse_qos(t.offered_qos))
+                       for name, t in salvage.topics.items()}
+        self.message_count = salvage.message_count
+        self.start_ns, self.end_ns = salvage.start_ns, salvage.end_ns
+        self.storage = 'sqlite3'
+        self.files = (file,)
+
     def _open_salvage(self, file: Path, cause: BaseException) -> None:
         salvage = _scan_mcap_stream(file, self._errors)
         if salvage.message_count == 0:
@@ -247,6 +285,8 @@ class BagReader:
     @property
     def damaged(self) -> str | None:
         """Why the bag is read as a stream up to a fault, or None for a sound bag."""
+        if self._sqlite is not None:
+            return self._sqlite.problem
         return self._salvage.problem if self._salvage is not None else None
 
     def require_topics(self, names: Iterable[str]) -> None:
@@ -275,7 +315,7 @@ class BagReader:
             At a record that cannot be read, after every message before it was yielded.
 
         """
-        if self._reader is None and self._salvage is None:
+        if self._reader is None and self._salvage is None and self._sqlite is None:
             msg = f'{self.path}: bag is not open'
             raise BagError(msg)
         if topics is not None:
@@ -283,6 +323,15 @@ class BagReader:
         wanted = set(self.topics) if topics is None else set(topics)
         if self._salvage is not None:
             yield from self._salvage_messages(wanted, start_ns)
+            return
+        if self._sqlite is not None:
+            try:
+                for topic, msgtype, log_time_ns, data in self._sqlite.messages():
+                    if topic in wanted and (start_ns is None or log_time_ns >= start_ns):
+                        yield BagMessage(topic, msgtype, log_time_ns, data)
+            except BagError as exc:
+                msg = f'{self.path}: {exc}'
+                raise BagError(msg) from None
             return
         connections = [c for c in self._reader.connections if c.topic in wanted]
         if not connections:
@@ -337,6 +386,9 @@ class BagReader:
         """Close the bag; safe to call twice."""
         reader, self._reader = self._reader, None
         self._salvage = None
+        sqlite, self._sqlite = self._sqlite, None
+        if sqlite is not None:
+            sqlite.close()
         if reader is not None:
             try:
                 reader.close()
@@ -350,6 +402,18 @@ class BagReader:
     def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None,
                  tb: TracebackType | None) -> None:
         self.close()
+
+
+def _parse_qos(text: str) -> tuple[Any, ...]:
+    """QoS profiles of a topic as rosbag2 stores them (YAML text); () if unreadable."""
+    if not text:
+        return ()
+    from rosbags.rosbag2.metadata import parse_qos
+
+    try:
+        return tuple(parse_qos(text))
+    except Exception:  # noqa: BLE001 - QoS text of a damaged file: informative only
+        return ()
 
 
 def _scan_mcap_stream(file: Path, errors: tuple[type[BaseException], ...]) -> _Salvage:

@@ -246,7 +246,7 @@ def _process(args: argparse.Namespace) -> int:
     summary = process_bag(args.bag, args.out, options)
     print('\n'.join(summary.lines()))
     if summary.interrupted:
-        return 130
+        return 143 if summary.interrupted_by == 'SIGTERM' else 130  # 128 + the signal
     if summary.fault:
         return _error('process', summary.fault)
     return 0

@@ -24,6 +24,8 @@ handover
     The bounded hand-over between the callbacks and the worker thread (pure Python).
 calibration_source
     Where the node's calibration comes from: CameraInfo topics, files or parameters.
+calibration_hold
+    A pair held for a calibration that has not arrived yet (pure Python).
 diagnostics
     Frequency and timing statistics and diagnostic_msgs in diagnostic_updater's shape.
 health
@@ -36,8 +38,12 @@ stereo_feed
     Synthetic pairs as messages, and a node that publishes them (tests, benchmark).
 dds_profile
     A Fast DDS profile for full-size images.
+node_probe
+    A node process and a probe that feeds it and records what it says (tests, soak).
 bench_node
     The node benchmark: a publisher feeding pairs at a fixed rate into a node process.
+soak
+    The soak: a node process fed for a long time; memory, accounting and latency over time.
 capture_bridge_node
     The capture card bridge (see its own module).
 """

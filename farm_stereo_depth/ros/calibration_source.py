@@ -7,6 +7,7 @@ previous one of its side, so a change of calibration takes effect on the next pa
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import TYPE_CHECKING, Any, NamedTuple
 
 from .camera_info import calibration_from_camera_info, camera_info_from_yaml
@@ -20,10 +21,16 @@ __all__ = ['CalibrationResolver', 'ResolvedCalibration']
 
 
 class ResolvedCalibration(NamedTuple):
-    """A calibration and the source it came from (``camera_info``, ``file``, ``parameters``)."""
+    """A calibration, the source it came from, and the two CameraInfo it was read from.
+
+    ``source`` is ``camera_info``, ``file`` or ``parameters``; ``infos`` is the (left, right)
+    CameraInfo of the first two (the camera models rectification needs), ``None`` for
+    ``parameters``.
+    """
 
     calibration: Calibration
     source: str
+    infos: tuple[Any, Any] | None = None
 
 
 def _check_size(info: Any, image_size: tuple[int, int] | None, side: str) -> None:
@@ -84,7 +91,8 @@ class CalibrationResolver:
         self._fixed = {'fx_px': config.fx_px, 'fy_px': config.fy_px, 'cx_px': config.cx_px,
                        'cy_px': config.cy_px, 'baseline_m': config.baseline_m}
 
-    def _from_camera_info(self, image_size: tuple[int, int] | None) -> Calibration:
+    def _from_camera_info(self, image_size: tuple[int, int] | None,
+                          ) -> tuple[Calibration, tuple[Any, Any]]:
         left, right = self._infos
         if left is None or right is None:
             missing = ' and '.join(f'{s}/camera_info' for s, i in
@@ -93,9 +101,10 @@ class CalibrationResolver:
             raise CameraInfoError(msg)
         _check_size(left, image_size, 'left')
         _check_size(right, image_size, 'right')
-        return calibration_from_camera_info(left, right)
+        return calibration_from_camera_info(left, right), (left, right)
 
-    def _from_files(self, image_size: tuple[int, int] | None) -> Calibration:
+    def _from_files(self, image_size: tuple[int, int] | None,
+                    ) -> tuple[Calibration, tuple[Any, Any]]:
         if self._file_error is not None:
             raise CameraInfoError(self._file_error)
         if self._files is None:
@@ -103,9 +112,10 @@ class CalibrationResolver:
                                   'right_camera_info_file)')
         _check_size(self._files[0], image_size, 'left')
         _check_size(self._files[1], image_size, 'right')
-        return calibration_from_camera_info(*self._files)
+        return calibration_from_camera_info(*self._files), self._files
 
-    def _from_parameters(self, image_size: tuple[int, int] | None) -> Calibration:
+    def _from_parameters(self, image_size: tuple[int, int] | None,
+                         ) -> tuple[Calibration, None]:
         from ..pipeline import Calibration, CalibrationError
 
         fixed = self._fixed
@@ -119,7 +129,8 @@ class CalibrationResolver:
             return Calibration(
                 fx_px=fixed['fx_px'], fy_px=fixed['fy_px'] or fixed['fx_px'],
                 cx_px=fixed['cx_px'] or (width - 1) / 2.0,
-                cy_px=fixed['cy_px'] or (height - 1) / 2.0, baseline_m=fixed['baseline_m'])
+                cy_px=fixed['cy_px'] or (height - 1) / 2.0,
+                baseline_m=fixed['baseline_m']), None
         except CalibrationError as exc:
             msg = f'the calibration parameters are not valid: {exc}'
             raise CameraInfoError(msg) from exc
@@ -137,13 +148,20 @@ class CalibrationResolver:
         """
         order = ('camera_info', 'file', 'parameters') if self._source == 'auto' else \
             (self._source,)
-        makers = {'camera_info': self._from_camera_info, 'file': self._from_files,
-                  'parameters': self._from_parameters}
+        makers: dict[str, Callable[[tuple[int, int] | None],
+                                   tuple[Calibration, tuple[Any, Any] | None]]] = {
+            'camera_info': self._from_camera_info, 'file': self._from_files,
+            'parameters': self._from_parameters}
         reasons = []
         for source in order:
             try:
-                return ResolvedCalibration(makers[source](image_size), source)
+                calibration, infos = makers[source](image_size)
             except CameraInfoError as exc:
                 reasons.append(f'{source}: {exc}')
+            except (TypeError, ValueError, AttributeError) as exc:
+                # A message whose fields do not even have the right kinds (fuzzed input).
+                reasons.append(f'{source}: unusable camera_info ({type(exc).__name__}: {exc})')
+            else:
+                return ResolvedCalibration(calibration, source, infos)
         msg = 'no calibration (' + '; '.join(reasons) + ')'
         raise CameraInfoError(msg)

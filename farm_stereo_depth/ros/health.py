@@ -104,11 +104,29 @@ class StatsSnapshot:
     calibration: str
     calibration_error: str
     window_s: float
+    left_waiting: int = 0
+    right_waiting: int = 0
+    held: int = 0
+    held_released: int = 0
+    in_progress: int = 0
+    rectify: bool = False
+    rectify_builds: tuple[int, int] = (0, 0)
+    rectify_error: str = ''
 
     @property
     def rejected_total(self) -> int:
         """Pairs rejected before the worker, all causes."""
         return sum(self.rejected.values())
+
+    @property
+    def unaccounted(self) -> int:
+        """Pairs received but not accounted for (0 when every pair is, read when idle).
+
+        A pair received is processed, dropped, failed, rejected, held, waiting or in progress.
+        """
+        return self.pairs_received - (self.processed + self.dropped + self.failed
+                                      + self.rejected_total + self.held + self.waiting
+                                      + self.in_progress)
 
 
 @dataclass
@@ -121,6 +139,9 @@ class _Latest:
     rejected: dict[str, int] = field(default_factory=dict)
     failed: int = 0
     processed: int = 0
+    in_progress: int = 0
+    rectify: bool = False
+    rectify_error: str = ''
 
 
 class NodeStats:
@@ -171,6 +192,26 @@ class NodeStats:
                 self._latest.calibration = description
             self._latest.calibration_error = error
 
+    def begin_job(self) -> None:
+        """Record that the worker took a pair (until :meth:`end_job`)."""
+        with self._lock:
+            self._latest.in_progress += 1
+
+    def end_job(self) -> None:
+        """Record that the worker is done with its pair (processed, failed or rejected)."""
+        with self._lock:
+            self._latest.in_progress = max(0, self._latest.in_progress - 1)
+
+    def set_rectify(self, enabled: bool, error: str | None = None) -> None:
+        """Record whether the node rectifies, and the last rectification error (``''``: none).
+
+        ``error`` ``None`` keeps the previous one.
+        """
+        with self._lock:
+            self._latest.rectify = bool(enabled)
+            if error is not None:
+                self._latest.rectify_error = error
+
     def processed(self, summary: ResultSummary, timings_ms: dict[str, float],
                   latency_ms: float, stamp_age_s: float) -> None:
         """Record a processed and published pair."""
@@ -195,9 +236,15 @@ class NodeStats:
             self._latest.failure = reason
             self._latest.error = reason
 
-    def snapshot(self, *, handover: HandoverCounters, sync: SyncCounters,
-                 sync_mode: str) -> StatsSnapshot:
-        """Copy everything; the hand-over and sync counters come from their owners."""
+    def snapshot(self, *, handover: HandoverCounters, sync: SyncCounters, sync_mode: str,
+                 sync_waiting: tuple[int, int] = (0, 0), held: int = 0, held_released: int = 0,
+                 rectify_builds: tuple[int, int] = (0, 0)) -> StatsSnapshot:
+        """Copy everything; the hand-over, sync, hold and rectifier counts come from their owners.
+
+        ``sync_waiting``: images of (left, right) waiting for a partner; ``held``: pairs held for
+        a calibration now; ``held_released``: pairs handed on after such a wait;
+        ``rectify_builds``: rectification map builds of (left, right).
+        """
         now = self._clock()
         with self._lock:
             latest = self._latest
@@ -206,6 +253,8 @@ class NodeStats:
             result, error, failure = latest.result, latest.error, latest.failure
             calibration, calibration_error = latest.calibration, latest.calibration_error
             failed, processed = latest.failed, latest.processed
+            in_progress = latest.in_progress
+            rectify, rectify_error = latest.rectify, latest.rectify_error
         return StatsSnapshot(
             uptime_s=(now - self._start_ns) / 1e9,
             left_rate_hz=self.left.rate_hz(now), right_rate_hz=self.right.rate_hz(now),
@@ -219,7 +268,11 @@ class NodeStats:
             latency_ms=self.latency_ms.summary(), stamp_age_s=self.stamp_age_s.summary(),
             last_result=result, last_error=error, last_failure=failure,
             calibration=calibration, calibration_error=calibration_error,
-            window_s=self._window_s)
+            window_s=self._window_s, left_waiting=int(sync_waiting[0]),
+            right_waiting=int(sync_waiting[1]), held=int(held),
+            held_released=int(held_released), in_progress=in_progress,
+            rectify=rectify, rectify_builds=(int(rectify_builds[0]), int(rectify_builds[1])),
+            rectify_error=rectify_error)
 
 
 def _rate_check(report: TaskReport, what: str, rate_hz: float, limits: HealthLimits) -> None:
@@ -257,10 +310,14 @@ def _input_report(s: StatsSnapshot, limits: HealthLimits) -> TaskReport:
     report.add('Right images received', s.right_images)
     report.add('Left images unmatched', s.left_unmatched)
     report.add('Right images unmatched', s.right_unmatched)
+    report.add('Left images waiting', s.left_waiting)
+    report.add('Right images waiting', s.right_waiting)
     report.add('Pairs received', s.pairs_received)
     report.add('Pairs rejected', s.rejected_total)
     for cause in sorted(s.rejected):
         report.add(f'Pairs rejected ({cause})', s.rejected[cause])
+    report.add('Pairs held for calibration', s.held)
+    report.add('Pairs released after a calibration wait', s.held_released)
     report.add('Last error', s.last_error or 'none')
     return report
 
@@ -280,6 +337,7 @@ def _output_report(s: StatsSnapshot, limits: HealthLimits) -> TaskReport:
     report.add('Pairs dropped', s.dropped)
     report.add('Pairs failed', s.failed)
     report.add('Pairs waiting', s.waiting)
+    report.add('Pairs in progress', s.in_progress)
     report.add('Stamp age at publish median (s)', s.stamp_age_s.p50)
     report.add('Stamp age at publish max (s)', s.stamp_age_s.max)
     return report
@@ -339,8 +397,14 @@ def _calibration_report(s: StatsSnapshot) -> TaskReport:
         report.merge_summary(ERROR, f'calibration missing: {s.calibration_error}')
     else:
         report.merge_summary(OK, s.calibration)
+    if s.rectify and s.rectify_error:
+        report.merge_summary(ERROR, f'rectification failed: {s.rectify_error}')
     report.add('Calibration', s.calibration or 'none')
     report.add('Error', s.calibration_error or 'none')
+    report.add('Rectify', 'on' if s.rectify else 'off')
+    report.add('Rectify map builds left', s.rectify_builds[0])
+    report.add('Rectify map builds right', s.rectify_builds[1])
+    report.add('Rectify error', s.rectify_error or 'none')
     return report
 
 

@@ -25,6 +25,7 @@ __all__ = [
     'CALIBRATION_SOURCES',
     'IMAGE_TRANSPORTS',
     'MATCHES_IMAGE_MODES',
+    'RECTIFY_MODES',
     'NodeConfig',
     'NodeParamSpec',
     'descriptor',
@@ -36,6 +37,7 @@ __all__ = [
 IMAGE_TRANSPORTS = ('raw', 'compressed')
 MATCHES_IMAGE_MODES = ('auto', 'always', 'never')
 CALIBRATION_SOURCES = ('auto', 'camera_info', 'file', 'parameters')
+RECTIFY_MODES = ('auto', 'true', 'false')
 
 
 def _param(default: Any, doc: str, *, low: float | None = None, high: float | None = None,
@@ -82,7 +84,16 @@ class NodeConfig:
     max_pending_pairs: int = _param(1, 'pairs waiting for the worker; a newer pair displaces '
                                     'the oldest, counted as dropped (1: the newest pair wins)',
                                     low=1, high=16)
-    # Calibration.
+    # Calibration and rectification.
+    calibration_wait_s: float = _param(
+        0.5, 'a pair that arrives while there is no calibration (camera_info a few ms after the '
+        'first image) is held this long for one, or until a newer pair comes; then it is '
+        'rejected and counted, s (0: reject at once)', low=0.0, high=10.0)
+    rectify: str = _param(
+        'auto', 'undistort and rectify the images with the camera models of their CameraInfo '
+        '(or camera_info files) before the pipeline: true; false (the images are rectified '
+        'already); auto: true when both image topics end in image_raw (after remapping)',
+        choices=RECTIFY_MODES, read_only=True)
     calibration_source: str = _param(
         'auto', 'camera_info: from left/camera_info and right/camera_info; file: from '
         'left_camera_info_file and right_camera_info_file; parameters: from fx_px, fy_px, '
@@ -109,7 +120,7 @@ class NodeConfig:
     matches_image: str = _param(
         'auto', 'publish ~/matches/image, the pair with its matches drawn: auto: only while '
         'someone subscribes; always; never', choices=MATCHES_IMAGE_MODES)
-    output_qos_depth: int = _param(2, 'history depth of the output publishers (reliable)',
+    output_qos_depth: int = _param(5, 'history depth of the output publishers (reliable)',
                                    low=1, high=100, read_only=True)
     # Diagnostics.
     diagnostics_period_s: float = _param(1.0, 'period of /diagnostics, s', low=0.1, high=60.0,

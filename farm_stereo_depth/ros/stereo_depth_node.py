@@ -20,8 +20,18 @@ Published (reliable), every message with the left image's stamp and frame_id:
 Threads
 -------
 The executor's thread runs the callbacks: they convert the images, pair them and hand the pair
-over (:class:`~.handover.Handover`, at most ``max_pending_pairs``; the newest wins). One worker
-thread runs the pipeline and publishes. Shutdown sets a stop event and joins the worker.
+over (:class:`~.handover.Handover`, at most ``max_pending_pairs``; the newest wins). A pair that
+comes before any calibration is held for up to ``calibration_wait_s``
+(:class:`~.calibration_hold.CalibrationHold`). One worker thread rectifies the pair (with
+``rectify``), runs the pipeline and publishes. Shutdown sets a stop event and joins the worker.
+
+Accounting
+----------
+Every pair received is, at any moment, processed, dropped (displaced by a newer one), failed
+(the pipeline or a publisher raised), rejected (by cause: ``image``, ``size``, ``calibration``,
+``rectify``), held for a calibration, waiting for the worker, or in progress; the diagnostics
+report each count. A callback never lets an exception reach the executor: the node outlives any
+message.
 """
 
 from __future__ import annotations
@@ -47,7 +57,16 @@ from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.qos_overriding_options import QoSOverridingOptions
 
-from ..pipeline import PipelineError, PipelineParams, StereoPipeline, parameter_specs
+from ..pipeline import (
+    Calibration,
+    CalibrationError,
+    PipelineError,
+    PipelineParams,
+    StereoPipeline,
+    parameter_specs,
+)
+from ..rectify import CameraModel, RectifyError, StereoRectifier, rectify_enabled
+from .calibration_hold import CalibrationHold
 from .calibration_source import CalibrationResolver, ResolvedCalibration
 from .diagnostics import to_diagnostic_array
 from .errors import CameraInfoError, ConfigurationError, ImageConversionError
@@ -71,6 +90,17 @@ _CALIBRATION_PARAMS = frozenset({'calibration_source', 'left_camera_info_file',
                                  'baseline_m'})
 _WARN_THROTTLE_S = 5.0
 _JOIN_TIMEOUT_S = 10.0
+_HOLD_CHECK_PERIOD_S = 0.05
+
+
+class _Pair(NamedTuple):
+    """A converted pair that has no calibration yet."""
+
+    left_rgb: NDArray[np.uint8]
+    right_rgb: NDArray[np.uint8]
+    header: Any
+    stamp_ns: int
+    receipt_ns: int
 
 
 class _Job(NamedTuple):
@@ -88,6 +118,26 @@ class _Job(NamedTuple):
 
 def _stamp_ns(stamp: Any) -> int:
     return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
+
+
+def _normalized(name: str, value: Any) -> Any:
+    """``rectify`` may be given as a boolean (``-p rectify:=true``): make it the string."""
+    if name == 'rectify' and isinstance(value, bool):
+        return 'true' if value else 'false'
+    return value
+
+
+def _camera_model(info: Any) -> CameraModel:
+    """Build the rectifier's camera model of a CameraInfo (RectifyError if it cannot be)."""
+    try:
+        return CameraModel.from_flat(int(info.width), int(info.height), list(info.k),
+                                     list(info.d), list(info.r), list(info.p),
+                                     str(info.distortion_model))
+    except (TypeError, ValueError) as exc:
+        if isinstance(exc, RectifyError):
+            raise
+        msg = f'camera_info cannot be a camera model: {exc}'
+        raise RectifyError(msg) from exc
 
 
 def _describe(resolved: ResolvedCalibration) -> str:
@@ -129,6 +179,8 @@ class StereoDepthNode(Node):
         self._sync = StereoSync(approximate=config.approximate_sync,
                                 tolerance_ns=config.tolerance_ns, queue_size=config.queue_size)
         self._handover: Handover[_Job] = Handover(config.max_pending_pairs)
+        self._hold: CalibrationHold[_Pair] = CalibrationHold(
+            int(round(config.calibration_wait_s * 1e9)))
         self._calibration = CalibrationResolver()
         self._configure_calibration(config)
         self._image_size: tuple[int, int] | None = None
@@ -138,11 +190,23 @@ class StereoDepthNode(Node):
 
         self._subscribe(config)
         self._advertise(config)
+        try:
+            self._rectify = rectify_enabled(config.rectify,
+                                            self.resolve_topic_name(self._image_topics[0]),
+                                            self.resolve_topic_name(self._image_topics[1]))
+        except RectifyError as exc:  # NodeConfig checked the value; kept for safety
+            super().destroy_node()
+            raise ConfigurationError(str(exc)) from exc
+        self._rectifier = StereoRectifier()
+        self._models: list[tuple[Any, CameraModel] | None] = [None, None]
+        self._stats.set_rectify(self._rectify)
         # Diagnostics run on a steady clock: with use_sim_time and a paused bag they still
         # report (stale input), and simulated time does not change their period.
         self._diagnostics_timer = self.create_timer(
             config.diagnostics_period_s, self._publish_diagnostics,
             clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self._hold_timer = self.create_timer(_HOLD_CHECK_PERIOD_S, self._expire_held,
+                                             clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.add_on_set_parameters_callback(self._validate_parameters)
         self.add_post_set_parameters_callback(self._apply_parameters)
 
@@ -152,7 +216,8 @@ class StereoDepthNode(Node):
         self.get_logger().info(
             f'ready: {config.image_transport} images, '
             f'{"approximate" if config.approximate_sync else "exact"} sync, method '
-            f'{self._pipeline_params.method}, calibration source {config.calibration_source}')
+            f'{self._pipeline_params.method}, calibration source {config.calibration_source}, '
+            f'rectify {"on" if self._rectify else "off"}')
 
     # Set-up -------------------------------------------------------------------------------
 
@@ -167,6 +232,8 @@ class StereoDepthNode(Node):
                 name=pspec.name, type_=pspec.type, doc=pspec.doc, low=pspec.low,
                 high=pspec.high, choices=pspec.choices)))
         for name, default, desc in declarations:
+            if name == 'rectify':
+                desc.dynamic_typing = True  # 'true' or true, 'false' or false, 'auto'
             try:
                 self.declare_parameter(name, default, desc)
             except (InvalidParameterTypeException, InvalidParameterValueException,
@@ -175,7 +242,8 @@ class StereoDepthNode(Node):
                 raise ConfigurationError(msg) from exc
         try:
             config = NodeConfig.from_mapping(
-                {name: self.get_parameter(name).value for name in self._node_names})
+                {name: _normalized(name, self.get_parameter(name).value)
+                 for name in self._node_names})
             params = PipelineParams.from_mapping(
                 {name: self.get_parameter(name).value for name in self._pipeline_names})
         except ValueError as exc:
@@ -195,15 +263,15 @@ class StereoDepthNode(Node):
             suffix = ''
         from sensor_msgs.msg import CameraInfo
 
+        self._image_topics = tuple(f'{side}/image_rect{suffix}' for side in _SIDES)
         self._image_subs = [
-            self.create_subscription(ImageType, f'{side}/image_rect{suffix}',
+            self.create_subscription(ImageType, topic,
                                      lambda msg, s=index: self._on_image(s, msg), sensor_qos,
                                      qos_overriding_options=overrides)
-            for index, side in enumerate(_SIDES)]
+            for index, topic in enumerate(self._image_topics)]
         self._info_subs = [
             self.create_subscription(CameraInfo, f'{side}/camera_info',
-                                     lambda msg, s=index: self._calibration.set_camera_info(s,
-                                                                                            msg),
+                                     lambda msg, s=index: self._on_camera_info(s, msg),
                                      sensor_qos, qos_overriding_options=overrides)
             for index, side in enumerate(_SIDES)]
 
@@ -238,7 +306,8 @@ class StereoDepthNode(Node):
     # Parameters ---------------------------------------------------------------------------
 
     def _split(self, parameters: list[Parameter]) -> tuple[dict[str, Any], dict[str, Any]]:
-        node_changes = {p.name: p.value for p in parameters if p.name in self._node_names}
+        node_changes = {p.name: _normalized(p.name, p.value) for p in parameters
+                        if p.name in self._node_names}
         pipeline_changes = {p.name: p.value for p in parameters if p.name in self._pipeline_names}
         return node_changes, pipeline_changes
 
@@ -270,8 +339,11 @@ class StereoDepthNode(Node):
                                  tolerance_ns=config.tolerance_ns, queue_size=config.queue_size)
         if 'max_pending_pairs' in node_changes:
             self._handover.set_max_pending(config.max_pending_pairs)
+        if 'calibration_wait_s' in node_changes:
+            self._hold.set_wait(int(round(config.calibration_wait_s * 1e9)))
         if _CALIBRATION_PARAMS & set(node_changes):
             self._configure_calibration(config)
+            self._retry_held()
         changes = ', '.join(f'{k}={v!r}' for k, v in {**node_changes, **pipeline_changes}.items())
         self.get_logger().info(f'parameters changed: {changes}')
 
@@ -280,11 +352,24 @@ class StereoDepthNode(Node):
     def _on_image(self, side: int, msg: Any) -> None:
         receipt_ns = self._stats.now_ns()
         (self._stats.left if side == LEFT else self._stats.right).tick(receipt_ns)
-        stamp_ns = _stamp_ns(msg.header.stamp)
-        add = self._sync.add_left if side == LEFT else self._sync.add_right
-        pair = add(stamp_ns, (msg, receipt_ns))
-        if pair is not None:
-            self._on_pair(pair.left, pair.right, pair.left_stamp_ns)
+        try:
+            stamp_ns = _stamp_ns(msg.header.stamp)
+            add = self._sync.add_left if side == LEFT else self._sync.add_right
+            pair = add(stamp_ns, (msg, receipt_ns))
+            if pair is not None:
+                self._on_pair(pair.left, pair.right, pair.left_stamp_ns)
+        except Exception as exc:  # no message may take the executor down; counted and named
+            self._reject('image', f'{_SIDES[side]} image could not be handled: '
+                                  f'{type(exc).__name__}: {exc}')
+
+    def _on_camera_info(self, side: int, msg: Any) -> None:
+        self._calibration.set_camera_info(side, msg)
+        if self._hold.item is not None:
+            try:
+                self._retry_held()
+            except Exception as exc:  # a bad CameraInfo must not take the executor down
+                self._reject('calibration', f'{_SIDES[side]} camera_info could not be used: '
+                                            f'{type(exc).__name__}: {exc}')
 
     def _reject(self, cause: str, reason: str) -> None:
         self._stats.reject(cause, reason)
@@ -311,18 +396,44 @@ class StereoDepthNode(Node):
                                  f'{left_rgb.shape[1]}x{left_rgb.shape[0]} and '
                                  f'{right_rgb.shape[1]}x{right_rgb.shape[0]}')
             return
-        self._image_size = image_size = (int(left_rgb.shape[1]), int(left_rgb.shape[0]))
+        self._image_size = (int(left_rgb.shape[1]), int(left_rgb.shape[0]))
+        pair = _Pair(left_rgb=left_rgb, right_rgb=right_rgb, header=copy_header(left_msg.header),
+                     stamp_ns=stamp_ns, receipt_ns=max(left_rx, right_rx))
+        # A newer pair: the one held for a calibration is refused now.
+        self._refuse_held(self._hold.refuse())
+        error = self._dispatch(pair)
+        if error is not None:
+            self._refuse_held(self._hold.hold(pair, error, self._stats.now_ns()))
+
+    def _dispatch(self, pair: _Pair) -> str | None:
+        """Hand ``pair`` to the worker with its calibration; return why not, if there is none."""
+        image_size = (int(pair.left_rgb.shape[1]), int(pair.left_rgb.shape[0]))
         try:
             resolved = self._calibration.resolve(image_size)
         except CameraInfoError as exc:
             self._stats.set_calibration('', str(exc))
-            self._reject('calibration', str(exc))
-            return
+            return str(exc)
         self._stats.set_calibration(_describe(resolved))
         self._handover.put(_Job(
-            left_rgb=left_rgb, right_rgb=right_rgb, header=copy_header(left_msg.header),
-            stamp_ns=stamp_ns, calibration=resolved, params=self._pipeline_params,
-            config=self._config, receipt_ns=max(left_rx, right_rx)))
+            left_rgb=pair.left_rgb, right_rgb=pair.right_rgb, header=pair.header,
+            stamp_ns=pair.stamp_ns, calibration=resolved, params=self._pipeline_params,
+            config=self._config, receipt_ns=pair.receipt_ns))
+        return None
+
+    def _retry_held(self) -> None:
+        """Hand the held pair over if a calibration is there now."""
+        pair = self._hold.item
+        if pair is not None and self._dispatch(pair) is None:
+            self._hold.release()
+
+    def _refuse_held(self, refused: tuple[_Pair, str] | None) -> None:
+        if refused is not None:
+            wait_s = self._hold.wait_ns / 1e9
+            waited = f' (held {wait_s:g} s for a calibration)' if wait_s > 0 else ''
+            self._reject('calibration', f'{refused[1]}{waited}')
+
+    def _expire_held(self) -> None:
+        self._refuse_held(self._hold.expire(self._stats.now_ns()))
 
     def _publish_diagnostics(self) -> None:
         config = self._config
@@ -332,10 +443,14 @@ class StereoDepthNode(Node):
             self._stats.set_calibration(_describe(self._calibration.resolve(self._image_size)))
         except CameraInfoError as exc:
             self._stats.set_calibration('', str(exc))
+        hold = self._hold.counters()
         sync_mode = (f'approximate, tolerance {config.approximate_sync_tolerance_seconds:g} s'
                      if config.approximate_sync else 'exact')
-        snapshot = self._stats.snapshot(handover=self._handover.counters(),
-                                        sync=self._sync.counters, sync_mode=sync_mode)
+        snapshot = self._stats.snapshot(
+            handover=self._handover.counters(), sync=self._sync.counters, sync_mode=sync_mode,
+            sync_waiting=self._sync.waiting(), held=hold.holding, held_released=hold.released,
+            rectify_builds=(self._rectifier.left.build_count,
+                            self._rectifier.right.build_count))
         limits = HealthLimits(
             expected_rate_hz=config.expected_rate_hz, rate_tolerance=config.rate_tolerance,
             stale_timeout_s=config.stale_timeout_s,
@@ -355,7 +470,12 @@ class StereoDepthNode(Node):
             job = self._handover.get(timeout_s=0.1)
             if job is None:
                 continue
+            self._stats.begin_job()
             try:
+                if self._rectify:
+                    job = self._rectified(job)
+                    if job is None:
+                        continue
                 if pipeline is None or job.params != pipeline_params:
                     pipeline, pipeline_params = StereoPipeline(job.params), job.params
                 self._process(pipeline, job)
@@ -369,6 +489,42 @@ class StereoDepthNode(Node):
                 self._stats.failed(f'{type(exc).__name__}: {exc}')
                 self.get_logger().error(f'stereo pair failed: {type(exc).__name__}: {exc}',
                                         throttle_duration_sec=_WARN_THROTTLE_S)
+            finally:
+                self._stats.end_job()
+
+    def _model(self, side: int, info: Any) -> CameraModel:
+        """Return the camera model of ``info``, built once per CameraInfo (worker thread)."""
+        cached = self._models[side]
+        if cached is not None and cached[0] is info:
+            return cached[1]
+        model = _camera_model(info)
+        self._models[side] = (info, model)
+        return model
+
+    def _rectified(self, job: _Job) -> _Job | None:
+        """Rectify the pair of ``job``; ``None`` (rejected, counted) when it cannot be."""
+        try:
+            infos = job.calibration.infos
+            if infos is None:
+                msg = (f'rectify needs the camera models of CameraInfo or camera_info files, but '
+                       f'the calibration comes from {job.calibration.source}')
+                raise RectifyError(msg)
+            left, right, g = self._rectifier.rectify_pair(
+                job.left_rgb, job.right_rgb, self._model(LEFT, infos[0]),
+                self._model(RIGHT, infos[1]))
+            calibration = Calibration(fx_px=g.fx_px, fy_px=g.fy_px, cx_px=g.cx_px,
+                                      cy_px=g.cy_px, baseline_m=g.baseline_m)
+        except (RectifyError, CalibrationError) as exc:
+            reason = f'rectify: {exc}'
+            self._stats.set_rectify(True, str(exc))
+            self._stats.reject('rectify', reason)
+            self.get_logger().warning(f'stereo pair skipped: {reason}',
+                                      throttle_duration_sec=_WARN_THROTTLE_S)
+            return None
+        self._stats.set_rectify(True, '')
+        return job._replace(left_rgb=np.ascontiguousarray(left),
+                            right_rgb=np.ascontiguousarray(right),
+                            calibration=job.calibration._replace(calibration=calibration))
 
     def _process(self, pipeline: StereoPipeline, job: _Job) -> None:
         calibration = job.calibration.calibration
@@ -395,13 +551,23 @@ class StereoDepthNode(Node):
     # Shutdown -----------------------------------------------------------------------------
 
     def stop_worker(self) -> None:
-        """Stop the worker thread and wait for it; pairs still waiting are dropped."""
+        """Stop the worker thread and wait for it; pairs still waiting are dropped (counted)."""
+        if self._stop.is_set():
+            return
         self._stop.set()
         self._handover.close()
+        self._refuse_held(self._hold.refuse())
         if self._worker.is_alive() and self._worker is not threading.current_thread():
             self._worker.join(timeout=_JOIN_TIMEOUT_S)
             if self._worker.is_alive():
                 self.get_logger().error(f'worker thread did not stop within {_JOIN_TIMEOUT_S} s')
+                return
+        s = self._stats.snapshot(handover=self._handover.counters(), sync=self._sync.counters,
+                                 sync_mode='')
+        self.get_logger().info(
+            f'worker stopped and joined: pairs received {s.pairs_received}, processed '
+            f'{s.processed}, dropped {s.dropped}, failed {s.failed}, rejected '
+            f'{s.rejected_total}')
 
     def destroy_node(self) -> None:
         """Stop the worker, then destroy the node."""

@@ -1,8 +1,10 @@
 """stereo_depth_node in its own process, fed synthetic pairs over real rclpy.
 
-One node process serves the tests of this module in order (calibration, outputs, bad messages,
-sync, parameters, shutdown); another one runs the compressed transport, camera_info files and
-simulated time. Every wait is bounded; the processes are killed in a finally.
+One node process serves the tests of this module in order (calibration, the calibration wait,
+outputs, bad messages, sync, parameters, shutdown); another one runs the compressed transport,
+camera_info files and simulated time. Inputs are best effort, so every message whose effect a
+test needs is sent again with a new stamp until the effect is seen; every wait is bounded; the
+processes are killed in a finally.
 """
 
 from __future__ import annotations
@@ -12,167 +14,30 @@ from pathlib import Path
 import signal
 import subprocess
 import sys
-import time
 import uuid
 
 import numpy as np
 import pytest
-import rclpy
-from rclpy.executors import SingleThreadedExecutor
-from rclpy.parameter import Parameter, parameter_value_to_python
 from rclpy.time import Time
 import yaml
 
 from farm_stereo_depth.ros.camera_info import camera_info_to_yaml_dict
 from farm_stereo_depth.ros.image_codec import array_to_image_msg, image_msg_to_array
+from farm_stereo_depth.ros.node_probe import NodeProbe, start_node, stop_node
 from farm_stereo_depth.ros.point_cloud import read_cloud
-from farm_stereo_depth.ros.stereo_feed import StereoFeeder, camera_info_pair, flat_scene
+from farm_stereo_depth.ros.stereo_feed import camera_info_pair, flat_scene
 
 CONFIG = Path(__file__).resolve().parents[2] / 'config' / 'stereo_depth.yaml'
 NODE = 'stereo_depth_node'
 START_TIMEOUT_S = 40.0
-OUTPUT_TIMEOUT_S = 15.0
+OUTPUT_TIMEOUT_S = 30.0
+CALIBRATION_WAIT_S = 2.0
 
 
-def start_node(namespace, hardware_id, log_path, *params):
-    cmd = [sys.executable, '-m', 'farm_stereo_depth.ros.stereo_depth_node', '--ros-args',
-           '-r', f'__ns:={namespace}', '--params-file', str(CONFIG),
-           '-p', f'hardware_id:={hardware_id}', '-p', 'diagnostics_period_s:=0.25']
-    for param in params:
-        cmd += ['-p', param]
-    log = open(log_path, 'w')  # closed by stop_node or the fixture
-    proc = subprocess.Popen(cmd, env=os.environ.copy(), stdout=log, stderr=subprocess.STDOUT)
-    proc.log_file = log
-    return proc
-
-
-def stop_node(proc, sig=signal.SIGINT, timeout_s=15.0):
-    """Stop the node with ``sig``; return its exit code (killed if it hangs: None)."""
-    try:
-        if proc.poll() is None:
-            proc.send_signal(sig)
-            try:
-                return proc.wait(timeout=timeout_s)
-            except subprocess.TimeoutExpired:
-                proc.kill()
-                proc.wait(timeout=10)
-                return None
-        return proc.returncode
-    finally:
-        proc.log_file.close()
-
-
-class Probe:
-    """Feeds the node under test and records what it publishes (all in this thread)."""
-
-    def __init__(self, namespace, hardware_id, *, compressed=False, reliable=True):
-        from diagnostic_msgs.msg import DiagnosticArray
-        from rosgraph_msgs.msg import Clock
-        from sensor_msgs.msg import Image, PointCloud2
-        from stereo_msgs.msg import DisparityImage
-
-        self.namespace, self.hardware_id = namespace, hardware_id
-        self.context = rclpy.Context()
-        rclpy.init(context=self.context)
-        self.feeder = StereoFeeder(f'feeder_{uuid.uuid4().hex[:8]}', namespace,
-                                   compressed=compressed, reliable=reliable,
-                                   context=self.context)
-        self.executor = SingleThreadedExecutor(context=self.context)
-        self.executor.add_node(self.feeder)
-        self.received = {'depth': [], 'points2': [], 'disparity': [], 'matches': []}
-        self.diagnostics = []
-        node = self.feeder
-        for key, kind, topic in (('depth', Image, 'depth'), ('points2', PointCloud2, 'points2'),
-                                 ('disparity', DisparityImage, 'disparity')):
-            node.create_subscription(kind, f'{namespace}/{topic}',
-                                     lambda m, k=key: self.received[k].append(m), 10)
-        node.create_subscription(DiagnosticArray, '/diagnostics', self._on_diagnostics, 50)
-        self.clock_pub = node.create_publisher(Clock, '/clock', 10)
-        self.image_type = Image
-
-    def _on_diagnostics(self, msg):
-        if msg.status and msg.status[0].hardware_id == self.hardware_id:
-            self.diagnostics.append(msg)
-
-    def subscribe_matches(self):
-        self.feeder.create_subscription(
-            self.image_type, f'{self.namespace}/{NODE}/matches/image',
-            lambda m: self.received['matches'].append(m), 10)
-
-    def spin_until(self, predicate, timeout_s=OUTPUT_TIMEOUT_S):
-        deadline = time.monotonic() + timeout_s
-        while time.monotonic() < deadline:
-            if predicate():
-                return True
-            self.executor.spin_once(timeout_sec=0.05)
-        return bool(predicate())
-
-    def spin_for(self, seconds):
-        self.spin_until(lambda: False, seconds)
-
-    def status(self, task):
-        """Return the latest diagnostic status of ``task`` as (level, message, values) or None."""
-        for msg in reversed(self.diagnostics):
-            for status in msg.status:
-                if status.name == f'{NODE}: {task}':
-                    return (status.level[0], status.message,
-                            {kv.key: kv.value for kv in status.values})
-        return None
-
-    def wait_status(self, task, predicate, timeout_s=OUTPUT_TIMEOUT_S):
-        def check():
-            status = self.status(task)
-            return status is not None and predicate(*status)
-        found = self.spin_until(check, timeout_s)
-        return found, self.status(task)
-
-    def fresh_status(self, task):
-        """Wait for diagnostics published from now on, and return the status of ``task``."""
-        self.spin_for(0.3)
-        self.diagnostics.clear()
-        assert self.spin_until(lambda: self.status(task) is not None), f'no {task} status'
-        return self.status(task)
-
-    def with_stamp(self, key, stamp_ns):
-        return [m for m in self.received[key]
-                if m.header.stamp.sec * 10**9 + m.header.stamp.nanosec == stamp_ns]
-
-    def wait_outputs(self, stamp_ns, keys=('depth', 'points2', 'disparity'),
-                     timeout_s=OUTPUT_TIMEOUT_S):
-        self.spin_until(lambda: all(self.with_stamp(k, stamp_ns) for k in keys), timeout_s)
-        return {k: self.with_stamp(k, stamp_ns) for k in keys}
-
-    def _service(self, srv_type, name, request):
-        client = self.feeder.create_client(srv_type, f'{self.namespace}/{NODE}/{name}')
-        try:
-            assert self.spin_until(client.service_is_ready, 15.0), f'{name} not available'
-            future = client.call_async(request)
-            assert self.spin_until(future.done, 15.0), f'{name} did not answer'
-            return future.result()
-        finally:
-            self.feeder.destroy_client(client)
-
-    def set_parameters(self, **values):
-        from rcl_interfaces.srv import SetParameters
-
-        request = SetParameters.Request()
-        request.parameters = [Parameter(k, value=v).to_parameter_msg() for k, v in values.items()]
-        return self._service(SetParameters, 'set_parameters', request).results
-
-    def get_parameters(self, *names):
-        from rcl_interfaces.srv import GetParameters
-
-        request = GetParameters.Request(names=list(names))
-        values = self._service(GetParameters, 'get_parameters', request).values
-        return [parameter_value_to_python(v) for v in values]
-
-    def now_ns(self):
-        return self.feeder.get_clock().now().nanoseconds
-
-    def close(self):
-        self.executor.shutdown(timeout_sec=1.0)
-        self.feeder.destroy_node()
-        rclpy.try_shutdown(context=self.context)
+def _start(namespace, hardware_id, log_path, *params):
+    return start_node(namespace, log_path, [f'hardware_id:={hardware_id}',
+                                            'diagnostics_period_s:=0.25', *params],
+                      params_file=CONFIG)
 
 
 SCENE = flat_scene(320, 240, disparity_px=12, seed=11)
@@ -188,58 +53,100 @@ def _pair(probe, stamp_ns, *, right_stamp_ns=None, left=None, right=None):
     probe.feeder.publish_pair(left_msg, right_msg)
 
 
+def _value(status, key):
+    return int(status[2].get(key, 0)) if status is not None else 0
+
+
+def _send_pair_until_outputs(probe, keys=('depth',), **kwargs):
+    """Send the scene's pair with new stamps until outputs of one arrive; return its stamp."""
+    stamp_ns = probe.send_until(
+        lambda s: _pair(probe, s, **kwargs),
+        lambda s: all(probe.with_stamp(k, s) for k in keys), timeout_s=OUTPUT_TIMEOUT_S)
+    assert stamp_ns is not None, f'no {keys} for any of the pairs sent'
+    return stamp_ns
+
+
 @pytest.fixture(scope='module')
 def running(tmp_path_factory):
     """Start a node process and a probe connected to it."""
     namespace = f'/t{uuid.uuid4().hex[:8]}'
     hardware_id = f'rig_{uuid.uuid4().hex[:8]}'
     log_path = tmp_path_factory.mktemp('node') / 'node.log'
-    proc = start_node(namespace, hardware_id, log_path, 'expected_rate_hz:=0.0',
-                      'stale_timeout_s:=60.0')
+    node = _start(namespace, hardware_id, log_path, 'expected_rate_hz:=0.0',
+                  'stale_timeout_s:=60.0', f'calibration_wait_s:={CALIBRATION_WAIT_S}')
     probe = None
     try:
-        probe = Probe(namespace, hardware_id)
+        probe = NodeProbe(namespace, hardware_id)
         assert probe.spin_until(probe.feeder.connected, START_TIMEOUT_S), \
-            f'node did not subscribe: {log_path.read_text()}'
-        yield proc, probe, log_path
+            f'node did not subscribe: {node.log()}'
+        yield node, probe
     finally:
         if probe is not None:
             probe.close()
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait(timeout=10)
-        proc.log_file.close()
+        stop_node(node, signal.SIGKILL, timeout_s=10.0)
 
 
 def test_missing_calibration_is_an_error_and_the_pair_is_rejected(running):
-    _, probe, _ = running
+    _, probe = running
     found, status = probe.wait_status('calibration', lambda level, *_: level == 2)
     assert found, status
     assert 'no CameraInfo received yet' in status[1]
-    _pair(probe, probe.now_ns())
-    found, status = probe.wait_status(
-        'input', lambda lv, msg, values: values.get('Pairs rejected (calibration)') == '1')
-    assert found, status
-    assert 'camera_info' in status[2]['Last error']
+    # Held for calibration_wait_s, then rejected and counted.
+    stamp_ns = probe.send_until(
+        lambda s: _pair(probe, s),
+        lambda s: _value(probe.status('input'), 'Pairs rejected (calibration)') >= 1,
+        timeout_s=OUTPUT_TIMEOUT_S, interval_s=CALIBRATION_WAIT_S + 3.0)
+    assert stamp_ns is not None, probe.status('input')
+    values = probe.status('input')[2]
+    assert 'camera_info' in values['Last error']
+    assert f'held {CALIBRATION_WAIT_S:g} s for a calibration' in values['Last error']
+    assert not probe.with_stamp('depth', stamp_ns)
 
 
-def _send_infos_until_calibrated(probe):
-    def calibrated():
+def test_a_pair_before_the_first_camera_info_is_held_and_processed(running):
+    """camera_info a little after the first images: the pair waits for it, it is not refused."""
+    _, probe = running
+    sent = []
+
+    def send(stamp_ns):
+        sent.append(stamp_ns)
+        _pair(probe, stamp_ns)
+
+    held = probe.send_until(
+        send, lambda s: _value(probe.status('input'), 'Pairs held for calibration') == 1,
+        timeout_s=OUTPUT_TIMEOUT_S)
+    assert held is not None, probe.status('input')
+    rejected = _value(probe.status('input'), 'Pairs rejected (calibration)')
+    # The calibration comes now (sent again while nothing is seen: best effort): the held
+    # pair, the newest received, is processed.
+    def processed():
         probe.feeder.publish_infos(INFOS, probe.now_ns())
+        return any(probe.with_stamp('depth', s) for s in sent)
+    assert probe.spin_until(processed, 15.0), probe.status('input')
+    found, status = probe.wait_status(
+        'input', lambda lv, msg, v: int(v['Pairs released after a calibration wait']) == 1
+        and int(v['Pairs held for calibration']) == 0)
+    assert found, status
+    assert _value(status, 'Pairs rejected (calibration)') == rejected
+
+
+def _send_infos_until_calibrated(probe, infos=INFOS, baseline_m=SCENE.baseline_m):
+    probe.diagnostics.clear()  # only what the node says from now on counts
+
+    def calibrated():
+        probe.feeder.publish_infos(infos, probe.now_ns())
         status = probe.status('calibration')
-        return (status is not None and status[0] == 0
-                and f'baseline {SCENE.baseline_m:g} m' in status[1])
-    assert probe.spin_until(calibrated), probe.status('calibration')
+        return (status is not None and status[0] == 0 and 'from camera_info' in status[1]
+                and f'baseline {baseline_m:g} m' in status[1])
+    assert probe.spin_until(calibrated, OUTPUT_TIMEOUT_S), probe.status('calibration')
 
 
 def test_outputs_with_stamps_frames_encodings_and_ground_truth(running):
-    _, probe, _ = running
+    _, probe = running
     _send_infos_until_calibrated(probe)
     assert 'from camera_info' in probe.status('calibration')[1]
-    stamp_ns = probe.now_ns()
-    _pair(probe, stamp_ns)
+    stamp_ns = _send_pair_until_outputs(probe, keys=('depth', 'points2', 'disparity'))
     got = probe.wait_outputs(stamp_ns)
-    assert all(got.values()), {k: len(v) for k, v in got.items()}
     depth, cloud_msg, disparity = got['depth'][0], got['points2'][0], got['disparity'][0]
     for msg in (depth, cloud_msg, disparity, disparity.image):
         assert msg.header.frame_id == FRAME
@@ -266,26 +173,31 @@ def test_outputs_with_stamps_frames_encodings_and_ground_truth(running):
     processing = probe.status('processing')[2]
     assert float(processing['Latency p95 (ms)']) > 0
     assert 'Stage matching mean (ms)' in processing
+    calibration = probe.status('calibration')[2]
+    assert calibration['Rectify'] == 'off'
+    assert calibration['Rectify map builds left'] == '0'
+
+
+def _padded_bgr8(image, stamp_ns):
+    msg = array_to_image_msg(np.ascontiguousarray(image[:, :, ::-1]), 'bgr8')
+    rows = np.frombuffer(msg.data, np.uint8).reshape(msg.height, msg.step)
+    padded = np.concatenate([rows, np.zeros((msg.height, 16), np.uint8)], axis=1)
+    msg.step += 16
+    msg.data = padded.tobytes()
+    msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(stamp_ns, 10**9)
+    msg.header.frame_id = FRAME
+    return msg
 
 
 def test_row_padding_and_bgr8_are_handled(running):
-    _, probe, _ = running
-    stamp_ns = probe.now_ns()
-    msgs = []
-    for image in (SCENE.left_rgb, SCENE.right_rgb):
-        msg = array_to_image_msg(np.ascontiguousarray(image[:, :, ::-1]), 'bgr8')
-        rows = np.frombuffer(msg.data, np.uint8).reshape(msg.height, msg.step)
-        padded = np.concatenate([rows, np.zeros((msg.height, 16), np.uint8)], axis=1)
-        msg.step += 16
-        msg.data = padded.tobytes()
-        msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(stamp_ns, 10**9)
-        msg.header.frame_id = FRAME
-        msgs.append(msg)
-    _pair(probe, stamp_ns, left=msgs[0], right=msgs[1])
-    got = probe.wait_outputs(stamp_ns, keys=('depth',))
-    assert got['depth'], 'no depth for the padded bgr8 pair'
-    assert np.nanmedian(image_msg_to_array(got['depth'][0])) == pytest.approx(SCENE.depth_m,
-                                                                               rel=0.01)
+    _, probe = running
+    stamp_ns = probe.send_until(
+        lambda s: _pair(probe, s, left=_padded_bgr8(SCENE.left_rgb, s),
+                        right=_padded_bgr8(SCENE.right_rgb, s)),
+        lambda s: probe.with_stamp('depth', s), timeout_s=OUTPUT_TIMEOUT_S)
+    assert stamp_ns is not None, 'no depth for the padded bgr8 pair'
+    depth = probe.with_stamp('depth', stamp_ns)[0]
+    assert np.nanmedian(image_msg_to_array(depth)) == pytest.approx(SCENE.depth_m, rel=0.01)
 
 
 def _raw_msg(stamp_ns, *, encoding='rgb8', width=320, height=240, step=None, length=None):
@@ -298,70 +210,96 @@ def _raw_msg(stamp_ns, *, encoding='rgb8', width=320, height=240, step=None, len
     return msg
 
 
-@pytest.mark.parametrize(('kind', 'cause'), [
-    ('bayer', "image encoding 'bayer_rggb8' cannot be used"),
-    ('float', "image encoding '32FC1' cannot be used"),
-    ('short', 'bytes, expected step * height'),
-    ('sizes', 'left and right images differ in size'),
-])
-def test_bad_messages_leave_the_node_alive_and_named(running, kind, cause):
-    proc, probe, log_path = running
-    stamp_ns = probe.now_ns()
-    good_right = probe.feeder.image_msg(SCENE.right_rgb, stamp_ns, FRAME)
+def _bad_left(probe, kind, stamp_ns):
     if kind == 'bayer':
-        left = _raw_msg(stamp_ns, encoding='bayer_rggb8', step=320)
-    elif kind == 'float':
-        left = _raw_msg(stamp_ns, encoding='32FC1', step=320 * 4)
-    elif kind == 'short':
-        left = _raw_msg(stamp_ns, length=320 * 3 * 240 - 100)
-    else:
-        small = np.ascontiguousarray(SCENE.left_rgb[:200, :300])
-        left = probe.feeder.image_msg(small, stamp_ns, FRAME)
-    _pair(probe, stamp_ns, left=left, right=good_right)
-    found, status = probe.wait_status('input', lambda lv, msg, v: cause in v['Last error'])
-    assert found, (status, log_path.read_text())
+        return _raw_msg(stamp_ns, encoding='bayer_rggb8', step=320)
+    if kind == 'float':
+        return _raw_msg(stamp_ns, encoding='32FC1', step=320 * 4)
+    if kind == 'short':
+        return _raw_msg(stamp_ns, length=320 * 3 * 240 - 100)
+    small = np.ascontiguousarray(SCENE.left_rgb[:200, :300])
+    return probe.feeder.image_msg(small, stamp_ns, FRAME)
+
+
+@pytest.mark.parametrize(('kind', 'cause', 'counter'), [
+    ('bayer', "image encoding 'bayer_rggb8' cannot be used", 'Pairs rejected (image)'),
+    ('float', "image encoding '32FC1' cannot be used", 'Pairs rejected (image)'),
+    ('short', 'bytes, expected step * height', 'Pairs rejected (image)'),
+    ('sizes', 'left and right images differ in size', 'Pairs rejected (size)'),
+])
+def test_bad_messages_leave_the_node_alive_and_named(running, kind, cause, counter):
+    node, probe = running
+    before = _value(probe.fresh_status('input'), counter)
+
+    def send(stamp_ns):
+        _pair(probe, stamp_ns, left=_bad_left(probe, kind, stamp_ns),
+              right=probe.feeder.image_msg(SCENE.right_rgb, stamp_ns, FRAME))
+
+    def seen(_stamp_ns):
+        status = probe.status('input')
+        return (status is not None and cause in status[2]['Last error']
+                and _value(status, counter) > before)
+    assert probe.send_until(send, seen, timeout_s=OUTPUT_TIMEOUT_S) is not None, \
+        (probe.status('input'), node.log())
     # Still alive: the next good pair gives outputs.
-    stamp_ns = probe.now_ns()
-    _pair(probe, stamp_ns)
-    assert probe.wait_outputs(stamp_ns, keys=('depth',))['depth']
-    assert proc.poll() is None
+    _send_pair_until_outputs(probe)
+    assert node.alive()
 
 
 def test_exact_sync_refuses_jitter_and_approximate_sync_pairs_it(running):
-    _, probe, _ = running
+    _, probe = running
     before = probe.fresh_status('input')[2]
     stamps = []
-    for _ in range(3):
-        stamp_ns = probe.now_ns()
+
+    def send(stamp_ns):
         stamps.append(stamp_ns)
         _pair(probe, stamp_ns, right_stamp_ns=stamp_ns + 3_000_000)
-        probe.spin_for(0.1)
 
-    def arrived(level, message, values):
-        return all(int(values[f'{side} images received']) >= int(before[f'{side} images '
-                                                                         'received']) + 3
-                   for side in ('Left', 'Right'))
-    found, status = probe.wait_status('input', arrived)
-    assert found, status
+    def arrived(_stamp_ns):
+        status = probe.status('input')
+        return status is not None and all(
+            int(status[2][f'{side} images received'])
+            >= int(before[f'{side} images received']) + 3 for side in ('Left', 'Right'))
+    assert probe.send_until(send, arrived, timeout_s=OUTPUT_TIMEOUT_S, interval_s=0.3), \
+        probe.status('input')
+    status = probe.fresh_status('input')
     assert status[2]['Pairs received'] == before['Pairs received']
     assert not any(probe.with_stamp('depth', s) for s in stamps)
 
     results = probe.set_parameters(approximate_sync=True,
                                    approximate_sync_tolerance_seconds=0.005)
     assert all(r.successful for r in results), [r.reason for r in results]
-    # The images that waited under the old rule are dropped and counted as unmatched.
-    unmatched = int(before['Left images unmatched']) + int(before['Right images unmatched'])
-    found, status = probe.wait_status(
-        'input', lambda lv, msg, v: int(v['Left images unmatched'])
-        + int(v['Right images unmatched']) == unmatched + 6)
-    assert found, status
-    stamp_ns = probe.now_ns()
-    _pair(probe, stamp_ns, right_stamp_ns=stamp_ns + 3_000_000)
-    assert probe.wait_outputs(stamp_ns, keys=('depth', 'points2'))['depth']
-    stamp_ns = probe.now_ns()
-    _pair(probe, stamp_ns, right_stamp_ns=stamp_ns + 8_000_000)  # beyond the tolerance
+    # Every image received since (none paired) and every one waiting before ends up unmatched:
+    # those waiting under the old rule are dropped when it changes.
+    after = probe.fresh_status('input')[2]
+    for side in ('Left', 'Right'):
+        received = int(after[f'{side} images received']) - int(before[f'{side} images received'])
+        unmatched = (int(after[f'{side} images unmatched'])
+                     - int(before[f'{side} images unmatched']))
+        assert unmatched == received + int(before[f'{side} images waiting']), (before, after)
+        assert after[f'{side} images waiting'] == '0'
+    stamp_ns = probe.send_until(
+        lambda s: _pair(probe, s, right_stamp_ns=s + 3_000_000),
+        lambda s: probe.with_stamp('depth', s) and probe.with_stamp('points2', s),
+        timeout_s=OUTPUT_TIMEOUT_S)
+    assert stamp_ns is not None, probe.status('input')
+    # Beyond the tolerance: the images arrive but never pair.
+    base = probe.fresh_status('input')[2]
+    far = []
+
+    def send_far(stamp_ns):
+        far.append(stamp_ns)
+        _pair(probe, stamp_ns, right_stamp_ns=stamp_ns + 8_000_000)
+
+    def far_arrived(_stamp_ns):
+        status = probe.status('input')
+        return status is not None and all(
+            int(status[2][f'{side} images received']) > int(base[f'{side} images received'])
+            for side in ('Left', 'Right'))
+    assert probe.send_until(send_far, far_arrived, timeout_s=OUTPUT_TIMEOUT_S, interval_s=0.5)
     probe.spin_for(1.0)
-    assert not probe.with_stamp('depth', stamp_ns)
+    assert probe.fresh_status('input')[2]['Pairs received'] == base['Pairs received']
+    assert not any(probe.with_stamp('depth', s) for s in far)
     (result,) = probe.set_parameters(approximate_sync=False)
     assert result.successful, result.reason
 
@@ -374,10 +312,12 @@ def test_exact_sync_refuses_jitter_and_approximate_sync_pairs_it(running):
     ('target_feature_count', 10.5, 'Wrong parameter type'),
     ('matches_image', 'sometimes', 'must be one of auto'),
     ('image_transport', 'compressed', 'read-only'),
+    ('rectify', 'true', 'read-only'),
+    ('calibration_wait_s', 60.0, 'out of range'),
     ('left_camera_info_file', '/nonexistent/left.yaml', 'must be set together'),
 ])
 def test_bad_parameter_changes_are_refused_with_a_reason(running, name, value, reason):
-    _, probe, _ = running
+    _, probe = running
     (before,) = probe.get_parameters(name)
     (result,) = probe.set_parameters(**{name: value})
     assert not result.successful
@@ -386,18 +326,16 @@ def test_bad_parameter_changes_are_refused_with_a_reason(running, name, value, r
 
 
 def test_runtime_changes_take_effect_on_the_next_pair(running):
-    _, probe, _ = running
+    _, probe = running
     probe.subscribe_matches()
     results = probe.set_parameters(method='paper', publish_points=False, min_matches=100000)
     assert all(r.successful for r in results), [r.reason for r in results]
     assert probe.get_parameters('method') == ['paper']
-    stamp_ns = probe.now_ns()
-    _pair(probe, stamp_ns)
-    assert probe.wait_outputs(stamp_ns, keys=('depth', 'disparity'))['depth']
+    stamp_ns = _send_pair_until_outputs(probe, keys=('depth', 'disparity'))
     found, status = probe.wait_status('depth', lambda lv, msg, v: v.get('Method') == 'paper')
     assert found, status
     assert status[0] == 1 and 'fewer than 100000' in status[1]
-    assert probe.spin_until(lambda: probe.received['matches'], 5.0)
+    assert probe.spin_until(lambda: probe.received['matches'], 10.0)
     picture = probe.received['matches'][-1]
     assert (picture.encoding, picture.width, picture.height) == ('rgb8', 640, 240)
     probe.spin_for(0.5)
@@ -406,30 +344,64 @@ def test_runtime_changes_take_effect_on_the_next_pair(running):
     assert all(r.successful for r in results)
 
 
-def test_a_camera_info_change_takes_effect_on_the_next_pair(running):
-    _, probe, _ = running
-    wider = flat_scene(320, 240, disparity_px=12, baseline_m=0.24, seed=11)
-    infos = camera_info_pair(wider, frame_id=FRAME)
+def test_a_held_pair_is_released_by_a_calibration_parameter_change(running):
+    """calibration_source parameters without values: held; fx_px and baseline_m set: processed."""
+    _, probe = running
+    results = probe.set_parameters(calibration_source='parameters', calibration_wait_s=10.0)
+    assert all(r.successful for r in results), [r.reason for r in results]
+    released = _value(probe.fresh_status('input'), 'Pairs released after a calibration wait')
+    sent = []
 
-    def arrived():
-        probe.feeder.publish_infos(infos, probe.now_ns())
-        status = probe.status('calibration')
-        return status is not None and 'baseline 0.24 m' in status[1]
-    assert probe.spin_until(arrived), probe.status('calibration')
-    stamp_ns = probe.now_ns()
-    _pair(probe, stamp_ns)
-    (depth,) = probe.wait_outputs(stamp_ns, keys=('depth',))['depth']
+    def send(stamp_ns):
+        sent.append(stamp_ns)
+        _pair(probe, stamp_ns)
+    held = probe.send_until(
+        send, lambda s: _value(probe.status('input'), 'Pairs held for calibration') == 1,
+        timeout_s=OUTPUT_TIMEOUT_S)
+    assert held is not None, probe.status('input')
+    results = probe.set_parameters(fx_px=SCENE.fx_px, baseline_m=3 * SCENE.baseline_m)
+    assert all(r.successful for r in results), [r.reason for r in results]
+    assert probe.spin_until(lambda: any(probe.with_stamp('depth', s) for s in sent), 15.0)
+    depth = next(probe.with_stamp('depth', s)[0] for s in sent if probe.with_stamp('depth', s))
+    assert np.nanmedian(image_msg_to_array(depth)) == pytest.approx(3 * SCENE.depth_m, rel=0.01)
+    found, status = probe.wait_status(
+        'input', lambda lv, msg, v: int(v['Pairs released after a calibration wait'])
+        == released + 1)
+    assert found, status
+    results = probe.set_parameters(calibration_source='auto', calibration_wait_s=2.0,
+                                   fx_px=0.0, baseline_m=0.0)
+    assert all(r.successful for r in results), [r.reason for r in results]
+
+
+def test_a_camera_info_change_takes_effect_on_the_next_pair(running):
+    _, probe = running
+    wider = flat_scene(320, 240, disparity_px=12, baseline_m=0.24, seed=11)
+    _send_infos_until_calibrated(probe, camera_info_pair(wider, frame_id=FRAME), 0.24)
+    stamp_ns = _send_pair_until_outputs(probe)
+    (depth,) = probe.with_stamp('depth', stamp_ns)
     assert np.nanmedian(image_msg_to_array(depth)) == pytest.approx(2 * SCENE.depth_m, rel=0.01)
     _send_infos_until_calibrated(probe)
 
 
+def test_every_pair_is_accounted_for(running):
+    _, probe = running
+    probe.spin_for(1.0)
+    s = probe.fresh_status('output')[2]
+    i = probe.status('input')[2]
+    accounted = (int(s['Pairs processed']) + int(s['Pairs dropped']) + int(s['Pairs failed'])
+                 + int(s['Pairs waiting']) + int(s['Pairs in progress'])
+                 + int(i['Pairs rejected']) + int(i['Pairs held for calibration']))
+    assert int(i['Pairs received']) == accounted, (i, s)
+
+
 def test_shutdown_is_clean(running):
-    proc, probe, log_path = running
+    node, probe = running
     probe.close()
-    code = stop_node(proc, signal.SIGINT)
-    log = log_path.read_text()
+    code = stop_node(node, signal.SIGINT)
+    log = node.log_path.read_text()
     assert code == 0, log
     assert 'Traceback' not in log, log
+    assert 'worker thread did not stop' not in log, log
 
 
 def test_compressed_transport_files_and_sim_time(tmp_path):
@@ -441,24 +413,23 @@ def test_compressed_transport_files_and_sim_time(tmp_path):
         path = tmp_path / f'{side}.yaml'
         path.write_text(yaml.safe_dump(camera_info_to_yaml_dict(info, camera_name=side)))
         files.append(path)
-    proc = start_node(namespace, hardware_id, tmp_path / 'node.log',
-                      'image_transport:=compressed', 'calibration_source:=file',
-                      f'left_camera_info_file:={files[0]}',
-                      f'right_camera_info_file:={files[1]}', 'use_sim_time:=true',
-                      'stale_timeout_s:=1.0', 'expected_rate_hz:=0.0')
+    node = _start(namespace, hardware_id, tmp_path / 'node.log',
+                  'image_transport:=compressed', 'calibration_source:=file',
+                  f'left_camera_info_file:={files[0]}', f'right_camera_info_file:={files[1]}',
+                  'use_sim_time:=true', 'stale_timeout_s:=1.0', 'expected_rate_hz:=0.0')
     probe = None
     try:
         from rosgraph_msgs.msg import Clock
 
-        probe = Probe(namespace, hardware_id, compressed=True, reliable=False)
+        probe = NodeProbe(namespace, hardware_id, compressed=True, reliable=False)
         assert probe.spin_until(
             lambda: all(p.get_subscription_count() for p in probe.feeder.image_pubs),
-            START_TIMEOUT_S), (tmp_path / 'node.log').read_text()
+            START_TIMEOUT_S), node.log()
         sim_stamp_ns = 100 * 10**9  # long ago on the wall clock, now on the simulated one
         # Best effort: a sample may be lost (right after discovery above all), so a pair that
         # gives no output within a few seconds is sent again with the next stamp.
         outputs = []
-        for attempt in range(8):
+        for attempt in range(12):
             stamp_ns = sim_stamp_ns + attempt * 100_000_000
             probe.clock_pub.publish(Clock(clock=Time(
                 nanoseconds=stamp_ns + 10_000_000).to_msg()))
@@ -469,7 +440,7 @@ def test_compressed_transport_files_and_sim_time(tmp_path):
                 outputs.append(got['depth'][0])
             if len(outputs) == 3:
                 break
-        assert len(outputs) == 3, (tmp_path / 'node.log').read_text()
+        assert len(outputs) == 3, node.log()
         assert np.nanmedian(image_msg_to_array(outputs[-1])) == pytest.approx(SCENE.depth_m,
                                                                                rel=0.01)
         found, status = probe.wait_status('calibration', lambda lv, msg, v: 'from file' in msg)
@@ -486,22 +457,20 @@ def test_compressed_transport_files_and_sim_time(tmp_path):
         assert 'no stereo pair for' in status[1]
         probe.close()
         probe = None
-        log = (tmp_path / 'node.log').read_text()
-        assert stop_node(proc, signal.SIGTERM) == 0, log
+        assert stop_node(node, signal.SIGTERM) == 0, node.log_path.read_text()
+        log = node.log_path.read_text()
         assert 'Traceback' not in log, log
     finally:
         if probe is not None:
             probe.close()
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait(timeout=10)
-        proc.log_file.close()
+        stop_node(node, signal.SIGKILL, timeout_s=10.0)
 
 
 @pytest.mark.parametrize(('param', 'reason'), [
     ('min_disparity_px:=200.0', 'must be below max_disparity_px'),
     ('queue_size:=abc', "expecting type 'INTEGER'"),
     ('method:=magic', 'must be one of improved'),
+    ('rectify:=sometimes', 'must be one of'),
 ])
 def test_a_bad_start_up_configuration_exits_with_one_line(param, reason):
     result = subprocess.run(
@@ -512,3 +481,58 @@ def test_a_bad_start_up_configuration_exits_with_one_line(param, reason):
     output = (result.stdout + result.stderr).strip()
     assert 'Traceback' not in output
     assert len(output.splitlines()) == 1 and reason in output, output
+
+
+def test_rectify_in_the_node_and_a_camera_info_that_cannot_be_rectified(tmp_path):
+    """With rectify the pair is rectified by its CameraInfo; K all zero is refused, then good."""
+    import copy
+
+    namespace = f'/r{uuid.uuid4().hex[:8]}'
+    hardware_id = f'rig_{uuid.uuid4().hex[:8]}'
+    node = _start(namespace, hardware_id, tmp_path / 'node.log', 'rectify:=true',
+                  'expected_rate_hz:=0.0', 'calibration_wait_s:=0.0')
+    probe = None
+    try:
+        probe = NodeProbe(namespace, hardware_id)
+        assert probe.spin_until(probe.feeder.connected, START_TIMEOUT_S), node.log()
+        _send_infos_until_calibrated(probe)
+        # An undistorted camera with R = I and P = K: rectification leaves the pair as it is.
+        stamp_ns = _send_pair_until_outputs(probe)
+        (depth,) = probe.with_stamp('depth', stamp_ns)
+        assert np.nanmedian(image_msg_to_array(depth)) == pytest.approx(SCENE.depth_m, rel=0.01)
+        found, status = probe.wait_status(
+            'calibration', lambda lv, msg, v: v['Rectify'] == 'on'
+            and v['Rectify map builds left'] == '1' and v['Rectify map builds right'] == '1')
+        assert found, status
+        # K all zero: the camera is not calibrated, the pair cannot be rectified.
+        uncalibrated = tuple(copy.deepcopy(info) for info in INFOS)
+        for info in uncalibrated:
+            info.k = [0.0] * 9
+
+        def send(stamp_ns):
+            probe.feeder.publish_infos(uncalibrated, stamp_ns)
+            probe.spin_for(0.05)
+            _pair(probe, stamp_ns)
+        assert probe.send_until(
+            send, lambda s: _value(probe.status('input'), 'Pairs rejected (rectify)') >= 1,
+            timeout_s=OUTPUT_TIMEOUT_S) is not None, probe.status('input')
+        found, status = probe.wait_status('calibration', lambda lv, msg, v: lv == 2)
+        assert found and 'rectification failed' in status[1], status
+        assert 'rectify' in probe.status('input')[2]['Last error']
+        # The good CameraInfo again: processed, the maps of before still serve.
+        def send_good(stamp_ns):
+            probe.feeder.publish_infos(INFOS, stamp_ns)
+            probe.spin_for(0.05)
+            _pair(probe, stamp_ns)
+        assert probe.send_until(send_good, lambda s: probe.with_stamp('depth', s),
+                                timeout_s=OUTPUT_TIMEOUT_S) is not None, probe.status('input')
+        found, status = probe.wait_status('calibration', lambda lv, msg, v: lv == 0)
+        assert found, status
+        assert status[2]['Rectify map builds left'] == '1', status
+        probe.close()
+        probe = None
+        assert stop_node(node, signal.SIGINT) == 0, node.log_path.read_text()
+    finally:
+        if probe is not None:
+            probe.close()
+        stop_node(node, signal.SIGKILL, timeout_s=10.0)
