@@ -18,7 +18,7 @@ SUBCOMMANDS = (
     'pair',
     'synth',
     'eval',
-    # 'bench',
+    'bench',
     'bag',
     'demo',
     'calibrate',

@@ -7,7 +7,12 @@ import math
 
 from .errors import CalibrationError
 
-__all__ = ['Calibration']
+__all__ = ['MAX_BASELINE_M', 'MAX_PIXELS', 'Calibration']
+
+#: Largest focal length or principal point coordinate accepted, px.
+MAX_PIXELS = 1.0e6
+#: Largest baseline accepted, m.
+MAX_BASELINE_M = 1.0e3
 
 
 @dataclass(frozen=True)
@@ -26,8 +31,10 @@ class Calibration:
     Raises
     ------
     CalibrationError
-        If a value is not finite, a focal length or the baseline is not positive, or the
-        principal point is negative.
+        If a value is not finite, a focal length or the baseline is not positive, the principal
+        point is negative, or a value is beyond any real camera (focal length or principal point
+        over :data:`MAX_PIXELS`, baseline over :data:`MAX_BASELINE_M`): such a calibration would
+        overflow the float32 depths.
 
     """
 
@@ -54,6 +61,15 @@ class Calibration:
             if getattr(self, name) < 0.0:
                 msg = f'calibration {name} must not be negative, got {getattr(self, name)}'
                 raise CalibrationError(msg)
+        for name in ('fx_px', 'fy_px', 'cx_px', 'cy_px'):
+            if getattr(self, name) > MAX_PIXELS:
+                msg = (f'calibration {name} must be at most {MAX_PIXELS:g} px, '
+                       f'got {getattr(self, name)}')
+                raise CalibrationError(msg)
+        if self.baseline_m > MAX_BASELINE_M:
+            msg = (f'calibration baseline_m must be at most {MAX_BASELINE_M:g} m, '
+                   f'got {self.baseline_m}')
+            raise CalibrationError(msg)
 
     @property
     def focal_baseline_px_m(self) -> float:

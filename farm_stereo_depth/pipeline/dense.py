@@ -6,22 +6,89 @@ interpolation is exact there. Triangles are rasterized directly (each one's affi
 evaluated at the grid nodes inside it), on a grid ``downscale`` times coarser than the image and
 then resized. Pixels outside the convex hull of the matches, or farther than ``max_distance_px``
 from every match, are NaN: unknown, not invented.
+
+Speed (640x480, ~5000 matches, this project's 2-core VM):
+
+* The triangulation is OpenCV's incremental Delaunay (``cv2.Subdiv2D``), ~5 ms for 5000 points
+  where scipy's Qhull took ~18 ms. Its triangles come back as corner coordinates, which are the
+  inserted float32 points bit for bit, so they are mapped back to point indices by sorting the
+  points' bit patterns and searching them. Qhull remains the fallback should a corner not be
+  found.
+* Matches are triangulated one per 2x2 px cell (the first of each): neighbouring Canny pixels of
+  one edge only add sliver triangles. On six farm scenes at ``downscale`` 4 this kept the known
+  share of the image within 0.1 point and the share off by more than 1 px within 0.5 point
+  (better on four of six), and halved the triangulation and rasterization time. Every match
+  still counts for the distance limit.
+* The default ``downscale`` is 4 (it was 2): the interpolation is exact on planes at any grid,
+  and on the farm scenes the known share fell by 1 point while the share off by more than 1 px
+  fell by 0.1 to 0.3 point; the rasterization has a quarter of the nodes.
+* The rasterizer walks scanlines: for each triangle and grid row it crosses, the span between
+  its edges, then the nodes of that span, each evaluated on the triangle's plane. Only nodes
+  inside triangles are touched (the bounding-box version tested about twice as many, each
+  with three barycentric coordinates in float64), ~4x faster.
+* The distance limit is a chamfer distance transform on 2x2 px cells (see :func:`_far_from`).
+* The work is split in two: :func:`plan_dense` needs only where the matches are (the
+  triangulation, the long-edge filter, the distance limit), :func:`interpolate` their
+  disparities, so that the pipeline plans while the disparities are still being refined.
+
+In all, ~7 ms per 640x480 pair where the first version took ~40 ms (~3700 matches) to ~60 ms
+(~5000 matches), with the same map on planes and on farm scenes the same known share (+-1
+point) and the same share within 1 px (+-0.5 point).
 """
 
 from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, cast
 
 import cv2
 import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial import Delaunay, QhullError
 
-__all__ = ['dense_disparity', 'rasterize_triangles']
+__all__ = ['DensePlan', 'dense_disparity', 'interpolate', 'plan_dense', 'rasterize_triangles',
+           'triangulate']
 
-_INSIDE_EPS = 1e-9
+#: Slack in grid units when deciding whether a node lies on a triangle's edge.
+_EDGE_EPS = 1e-6
+#: Matches are triangulated one per cell of this many px.
+_CELL_PX = 2
+#: The distance limit is measured on cells of this many px.
+_SUPPORT_CELL_PX = 2
+
+
+def triangulate(points: NDArray[np.floating], *, width: int, height: int) -> NDArray[np.int64]:
+    """Delaunay triangles (T, 3) of point indices; ``points`` (M, 2) inside width x height.
+
+    Duplicate points are triangulated once; collinear points give no triangle.
+    """
+    xy = np.ascontiguousarray(points, np.float32)
+    if xy.shape[0] < 3:
+        return np.zeros((0, 3), np.int64)
+    # OpenCV starts from a triangle around the rectangle; unless it is far away, some thin
+    # triangles along the convex hull are lost (0.4% of the hull of 400 random points with
+    # the image's own rectangle, none with 100 times it).
+    span = 100 * max(width, height)
+    subdiv = cv2.Subdiv2D((-span, -span, 2 * span + width, 2 * span + height))
+    subdiv.insert(cast(Any, xy))  # an (M, 2) float32 array is a point list to OpenCV
+    corners = np.asarray(subdiv.getTriangleList(), np.float32).reshape(-1, 3, 2)
+    if corners.shape[0] == 0:
+        return np.zeros((0, 3), np.int64)
+    keys = xy.view(np.int64).ravel()
+    order = np.argsort(keys, kind='stable')
+    sorted_keys = keys[order]
+    wanted = np.ascontiguousarray(corners).view(np.int64).reshape(-1)
+    at = np.clip(np.searchsorted(sorted_keys, wanted), 0, sorted_keys.size - 1)
+    if not np.array_equal(sorted_keys[at], wanted):
+        try:
+            return np.asarray(Delaunay(xy.astype(np.float64)).simplices, np.int64)
+        except QhullError:
+            return np.zeros((0, 3), np.int64)
+    return order[at].reshape(-1, 3).astype(np.int64)
 
 
 def rasterize_triangles(vertices: NDArray[np.float64], values: NDArray[np.float64],
-                        simplices: NDArray[np.int32], *, width: int,
+                        simplices: NDArray[np.integer], *, width: int,
                         height: int) -> NDArray[np.float32]:
     """Linear interpolation of ``values`` over triangles, at the integer nodes of a grid.
 
@@ -43,69 +110,165 @@ def rasterize_triangles(vertices: NDArray[np.float64], values: NDArray[np.float6
 
     """
     out = np.full((height, width), np.nan, np.float32)
-    corners = vertices[simplices]                       # (T, 3, 2)
-    vals = values[simplices]                            # (T, 3)
-    x0, y0 = corners[:, 0, 0], corners[:, 0, 1]
-    e1 = corners[:, 1] - corners[:, 0]
-    e2 = corners[:, 2] - corners[:, 0]
-    det = e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0]
-    usable = np.abs(det) > 1e-12
-    corners, vals, x0, y0, e1, e2, det = (a[usable] for a in (corners, vals, x0, y0, e1, e2, det))
-    x_lo = np.clip(np.ceil(corners[:, :, 0].min(axis=1)), 0, width).astype(np.int64)
-    x_hi = np.clip(np.floor(corners[:, :, 0].max(axis=1)), -1, width - 1).astype(np.int64)
-    y_lo = np.clip(np.ceil(corners[:, :, 1].min(axis=1)), 0, height).astype(np.int64)
-    y_hi = np.clip(np.floor(corners[:, :, 1].max(axis=1)), -1, height - 1).astype(np.int64)
-    box_w = np.maximum(x_hi - x_lo + 1, 0)
-    box_h = np.maximum(y_hi - y_lo + 1, 0)
-    counts = box_w * box_h
-    total = int(counts.sum())
-    if total == 0:
+    if simplices.shape[0] == 0:
         return out
-    tri = np.repeat(np.arange(counts.shape[0]), counts)
-    local = np.arange(total) - np.repeat(np.cumsum(counts) - counts, counts)
-    gx = x_lo[tri] + local % box_w[tri]
-    gy = y_lo[tri] + local // box_w[tri]
-    # Barycentric coordinates of each node in its triangle.
-    dx = gx - x0[tri]
-    dy = gy - y0[tri]
-    inv = 1.0 / det[tri]
-    b1 = (dx * e2[tri, 1] - dy * e2[tri, 0]) * inv
-    b2 = (e1[tri, 0] * dy - e1[tri, 1] * dx) * inv
-    b0 = 1.0 - b1 - b2
-    inside = (b0 >= -_INSIDE_EPS) & (b1 >= -_INSIDE_EPS) & (b2 >= -_INSIDE_EPS)
-    t = tri[inside]
-    value = (b0[inside] * vals[t, 0] + b1[inside] * vals[t, 1] + b2[inside] * vals[t, 2])
-    out[gy[inside], gx[inside]] = value
+    corners = np.asarray(vertices, np.float64)[simplices]           # (T, 3, 2)
+    vals = np.asarray(values, np.float64)[simplices]               # (T, 3)
+    x, y = corners[:, :, 0], corners[:, :, 1]
+    e1x, e1y = x[:, 1] - x[:, 0], y[:, 1] - y[:, 0]
+    e2x, e2y = x[:, 2] - x[:, 0], y[:, 2] - y[:, 0]
+    det = e1x * e2y - e1y * e2x
+    usable = np.abs(det) > 1e-12
+    if not usable.all():
+        x, y, vals = x[usable], y[usable], vals[usable]
+        e1x, e1y, e2x, e2y, det = (a[usable] for a in (e1x, e1y, e2x, e2y, det))
+    # The plane of each triangle: value = v0 + gx (x - x0) + gy (y - y0).
+    dv1, dv2 = vals[:, 1] - vals[:, 0], vals[:, 2] - vals[:, 0]
+    grad_x = (dv1 * e2y - dv2 * e1y) / det
+    grad_y = (e1x * dv2 - e2x * dv1) / det
+    offset = vals[:, 0] - grad_x * x[:, 0] - grad_y * y[:, 0]
+    # Scanlines: every grid row each triangle crosses.
+    row_lo = np.clip(np.ceil(y.min(axis=1) - _EDGE_EPS), 0, height).astype(np.int64)
+    row_hi = np.clip(np.floor(y.max(axis=1) + _EDGE_EPS), -1, height - 1).astype(np.int64)
+    rows_per = np.maximum(row_hi - row_lo + 1, 0)
+    tri = np.repeat(np.arange(rows_per.shape[0]), rows_per)
+    if tri.size == 0:
+        return out
+    row = np.arange(tri.size) - np.repeat(np.cumsum(rows_per) - rows_per, rows_per) + row_lo[tri]
+    # Span of each scanline: the extreme crossings of the triangle's three edges.
+    left = np.full(tri.size, np.inf)
+    right = np.full(tri.size, -np.inf)
+    fy = row.astype(np.float64)
+    for a, b in ((0, 1), (1, 2), (2, 0)):
+        xa, ya, xb, yb = x[tri, a], y[tri, a], x[tri, b], y[tri, b]
+        low, high = np.minimum(ya, yb), np.maximum(ya, yb)
+        crosses = (fy >= low - _EDGE_EPS) & (fy <= high + _EDGE_EPS)
+        dy = yb - ya
+        flat = np.abs(dy) < 1e-12
+        with np.errstate(invalid='ignore', divide='ignore'):
+            t = np.clip((fy - ya) / np.where(flat, 1.0, dy), 0.0, 1.0)
+        at = xa + t * (xb - xa)
+        # A horizontal edge on the scanline contributes both of its ends.
+        at_low = np.where(flat, np.minimum(xa, xb), at)
+        at_high = np.where(flat, np.maximum(xa, xb), at)
+        left = np.where(crosses, np.minimum(left, at_low), left)
+        right = np.where(crosses, np.maximum(right, at_high), right)
+    col_lo = np.clip(np.ceil(left - _EDGE_EPS), 0, width).astype(np.int64)
+    col_hi = np.clip(np.floor(right + _EDGE_EPS), -1, width - 1).astype(np.int64)
+    length = np.maximum(col_hi - col_lo + 1, 0)
+    span = np.repeat(np.arange(length.shape[0]), length)
+    if span.size == 0:
+        return out
+    col = np.arange(span.size) - np.repeat(np.cumsum(length) - length, length) + col_lo[span]
+    node_row = row[span]
+    node_tri = tri[span]
+    value = offset[node_tri] + grad_x[node_tri] * col + grad_y[node_tri] * node_row
+    out.reshape(-1)[node_row * width + col] = value
     return out
 
 
-def dense_disparity(xy: NDArray[np.floating], disparity_px: NDArray[np.floating], *, width: int,
-                    height: int, max_distance_px: float, downscale: int) -> NDArray[np.float32]:
-    """Dense disparity (H, W) float32 from sparse disparities at ``xy`` (M, 2); NaN unknown."""
-    out = np.full((height, width), np.nan, np.float32)
-    if xy.shape[0] < 3:
-        return out
-    points = np.asarray(xy, np.float64)
-    try:
-        simplices = Delaunay(points).simplices
-    except QhullError:
-        return out  # all points on a line: no area to interpolate over
+@dataclass(frozen=True)
+class DensePlan:
+    """All of a dense map that depends on where the matches are, not on their disparities.
+
+    Made by :func:`plan_dense` from the match positions, so that the triangulation can run
+    while the disparities are still being refined; :func:`interpolate` then fills it in.
+    """
+
+    width: int
+    height: int
+    downscale: int
+    vertices: NDArray[np.int64]
+    grid_xy: NDArray[np.float64]
+    simplices: NDArray[np.int64]
+    far: NDArray[np.bool_] | None
+
+
+def plan_dense(xy: NDArray[np.floating], *, width: int, height: int, max_distance_px: float,
+               downscale: int, max_edge_px: float | None = None) -> DensePlan:
+    """Triangulate the matches at ``xy`` (M, 2) and find the pixels too far from all of them.
+
+    Triangles with an edge longer than ``max_edge_px`` (default: three times ``max_distance_px``)
+    are not interpolated: they bridge gaps where the surface may not be planar (a tree line
+    behind the road, a ridge between ruts), and would spread the far side's disparity into the
+    near.
+    """
     step = max(1, int(downscale))
-    grid_w, grid_h = -(-width // step), -(-height // step)
+    none = DensePlan(width, height, step, np.zeros(0, np.int64), np.zeros((0, 2)),
+                     np.zeros((0, 3), np.int64), None)
+    if xy.shape[0] < 3:
+        return none
+    all_points = np.asarray(xy, np.float64)
+    cell = np.floor(all_points / _CELL_PX).astype(np.int64)
+    _, first = np.unique(cell[:, 1] * (width // _CELL_PX + 2) + cell[:, 0], return_index=True)
+    first.sort()
+    points = all_points[first]
+    simplices = triangulate(points, width=width, height=height)
+    if simplices.shape[0] == 0:
+        return none  # all points on a line: no area to interpolate over
+    limit = 3.0 * max_distance_px if max_edge_px is None else max_edge_px
+    corners = points[simplices]
+    edges = corners - np.roll(corners, 1, axis=1)
+    longest = np.sqrt((edges * edges).sum(axis=2)).max(axis=1)
     # Grid node (i, j) sits at the centre of its step x step block of full-resolution pixels.
-    grid_xy = (points + 0.5) / step - 0.5
-    coarse = rasterize_triangles(grid_xy, np.asarray(disparity_px, np.float64), simplices,
-                                 width=grid_w, height=grid_h)
-    if step > 1:
+    return DensePlan(width, height, step, first.astype(np.int64), (points + 0.5) / step - 0.5,
+                     simplices[longest <= limit],
+                     _far_from(all_points, width=width, height=height,
+                               max_distance_px=max_distance_px))
+
+
+def interpolate(plan: DensePlan, disparity_px: NDArray[np.floating]) -> NDArray[np.float32]:
+    """Dense disparity (H, W) float32 of the planned matches with these disparities (M,)."""
+    width, height, step = plan.width, plan.height, plan.downscale
+    out = np.full((height, width), np.nan, np.float32)
+    if plan.far is None:
+        return out
+    values = np.asarray(disparity_px, np.float64)[plan.vertices]
+    grid_w, grid_h = -(-width // step), -(-height // step)
+    # (Rasterizing two halves of the triangles on two threads gained nothing: the rasterizer
+    # is many small numpy steps, and the threads mostly waited for each other.)
+    coarse = rasterize_triangles(plan.grid_xy, values, plan.simplices, width=grid_w,
+                                 height=grid_h)
+    if step > 1 and (grid_w * step, grid_h * step) == (width, height):
         # NaN spreads through the resize only to pixels next to the hull edge: they stay unknown.
+        cv2.resize(coarse, (width, height), dst=out, interpolation=cv2.INTER_LINEAR)
+    elif step > 1:
         full = cv2.resize(coarse, (grid_w * step, grid_h * step), interpolation=cv2.INTER_LINEAR)
         out[:, :] = full[:height, :width]
     else:
         out[:, :] = coarse
-    support = np.full((height, width), 255, np.uint8)
-    ix = np.clip(np.rint(points[:, 0]).astype(np.int64), 0, width - 1)
-    iy = np.clip(np.rint(points[:, 1]).astype(np.int64), 0, height - 1)
+    np.copyto(out, np.float32(np.nan), where=plan.far)
+    return out
+
+
+def dense_disparity(xy: NDArray[np.floating], disparity_px: NDArray[np.floating], *, width: int,
+                    height: int, max_distance_px: float, downscale: int,
+                    max_edge_px: float | None = None) -> NDArray[np.float32]:
+    """Dense disparity (H, W) float32 from sparse disparities at ``xy`` (M, 2); NaN unknown.
+
+    :func:`plan_dense` then :func:`interpolate`; see there.
+    """
+    plan = plan_dense(xy, width=width, height=height, max_distance_px=max_distance_px,
+                      downscale=downscale, max_edge_px=max_edge_px)
+    return interpolate(plan, disparity_px)
+
+
+def _far_from(points: NDArray[np.float64], *, width: int, height: int,
+              max_distance_px: float) -> NDArray[np.bool_]:
+    """Pixels (H, W) farther than ``max_distance_px`` from every point, by a chamfer distance.
+
+    The distance transform runs on a grid of 2x2 px cells (a cell is near when a point lies in
+    it) and is scaled back: ~3x faster than at full resolution and as close to the exact
+    Euclidean answer (0.52% of the pixels of a farm scene on the other side of the limit,
+    against 0.53% for the full-resolution 3x3 chamfer).
+    """
+    cells_w, cells_h = -(-width // _SUPPORT_CELL_PX), -(-height // _SUPPORT_CELL_PX)
+    support = np.full((cells_h, cells_w), 255, np.uint8)
+    ix = np.clip(np.rint(points[:, 0]).astype(np.int64), 0, width - 1) // _SUPPORT_CELL_PX
+    iy = np.clip(np.rint(points[:, 1]).astype(np.int64), 0, height - 1) // _SUPPORT_CELL_PX
     support[iy, ix] = 0
     distance = cv2.distanceTransform(support, cv2.DIST_L2, 3)
-    out[distance > max_distance_px] = np.nan
-    return out
+    far = (distance > max_distance_px / _SUPPORT_CELL_PX).astype(np.uint8)
+    full = cv2.resize(far, (cells_w * _SUPPORT_CELL_PX, cells_h * _SUPPORT_CELL_PX),
+                      interpolation=cv2.INTER_NEAREST)
+    return np.asarray(full[:height, :width] > 0)

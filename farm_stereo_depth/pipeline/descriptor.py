@@ -8,7 +8,8 @@ a 40-value vector. There is no orientation and no scale: the rig is parallel.
 Box means are read from box-filtered maps of the whole image, so a descriptor anywhere costs eight
 look-ups per channel. ``normalize`` makes the descriptor invariant to a gain and an offset
 difference between the cameras (subtract each channel's mean of its 8 values, divide by their
-standard deviation).
+standard deviation). This module is the reference (the known-answer tests check it); the
+pipeline computes the same values at its points only, much faster, in :mod:`.fine`.
 """
 
 from __future__ import annotations

@@ -4,6 +4,12 @@ The paper smooths with a 9x9 Gaussian (sigma 1) and uses a low/high threshold ra
 high threshold is either fixed or chosen automatically so that the left image gives about
 ``target_count`` points: a secant search on log(count) against log(threshold), warm-started from
 the previous frame's threshold when one is given, which usually needs one or two Canny runs.
+
+Speed (640x480, this project's 2-core VM): the Sobel derivatives of the smoothed image are
+computed once per image (:func:`gradients`, int16, ~0.1 ms) and handed to every Canny run of the
+threshold search (``cv2.Canny(dx, dy, ...)`` gives the same edges as Canny on the image with
+aperture 3); edge pixels are listed by ``cv2.findNonZero`` (~0.2 ms for 18000 points, row-major
+like ``np.nonzero``, which took ~1 ms).
 """
 
 from __future__ import annotations
@@ -15,10 +21,13 @@ import cv2
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ['EdgePoints', 'auto_canny', 'canny_points', 'smooth']
+__all__ = ['EdgePoints', 'Gradients', 'auto_canny', 'canny_points', 'gradients', 'smooth']
 
 _MAX_THRESHOLD = 1000.0
 _MIN_THRESHOLD = 1.0
+
+#: Sobel derivatives (dx, dy) of a smoothed image, int16, aperture 3.
+Gradients = tuple[NDArray[np.int16], NDArray[np.int16]]
 
 
 @dataclass(frozen=True)
@@ -45,26 +54,44 @@ def smooth(mean_u8: NDArray[np.uint8], *, kernel_px: int, sigma_px: float) -> ND
     return np.asarray(cv2.GaussianBlur(mean_u8, (kernel_px, kernel_px), sigma_px), np.uint8)
 
 
-def _canny(smoothed: NDArray[np.uint8], high: float, low_ratio: float) -> NDArray[np.uint8]:
-    edges = cv2.Canny(smoothed, high * low_ratio, high, apertureSize=3, L2gradient=True)
+def gradients(smoothed: NDArray[np.uint8]) -> Gradients:
+    """Sobel derivatives of a smoothed image, as Canny computes them (aperture 3)."""
+    # Canny's own Sobel replicates the border.
+    dx = cv2.Sobel(smoothed, cv2.CV_16S, 1, 0, ksize=3, borderType=cv2.BORDER_REPLICATE)
+    dy = cv2.Sobel(smoothed, cv2.CV_16S, 0, 1, ksize=3, borderType=cv2.BORDER_REPLICATE)
+    return np.asarray(dx, np.int16), np.asarray(dy, np.int16)
+
+
+def _canny(smoothed: NDArray[np.uint8], high: float, low_ratio: float,
+           derivatives: Gradients | None = None) -> NDArray[np.uint8]:
+    if derivatives is None:
+        edges = cv2.Canny(smoothed, high * low_ratio, high, apertureSize=3, L2gradient=True)
+    else:
+        edges = cv2.Canny(derivatives[0], derivatives[1], high * low_ratio, high,
+                          L2gradient=True)
     return np.asarray(edges, np.uint8)
 
 
 def _edge_xy(edges: NDArray[np.uint8]) -> NDArray[np.int32]:
-    ys, xs = np.nonzero(edges)
-    return np.stack([xs, ys], axis=1).astype(np.int32)
+    found = cv2.findNonZero(edges)
+    if found is None:
+        return np.zeros((0, 2), np.int32)
+    return np.asarray(found, np.int32).reshape(-1, 2)
 
 
-def canny_points(smoothed: NDArray[np.uint8], *, high_threshold: float,
-                 low_ratio: float) -> EdgePoints:
-    """Canny edge pixels of a smoothed image at a fixed high threshold."""
-    edges = _canny(smoothed, high_threshold, low_ratio)
+def canny_points(smoothed: NDArray[np.uint8], *, high_threshold: float, low_ratio: float,
+                 derivatives: Gradients | None = None) -> EdgePoints:
+    """Canny edge pixels of a smoothed image at a fixed high threshold.
+
+    ``derivatives`` are the image's :func:`gradients`, when already computed.
+    """
+    edges = _canny(smoothed, high_threshold, low_ratio, derivatives)
     return EdgePoints(xy=_edge_xy(edges), high_threshold=float(high_threshold))
 
 
 def auto_canny(smoothed: NDArray[np.uint8], *, target_count: int, low_ratio: float,
                start_threshold: float | None = None, tolerance: float = 0.05,
-               max_iterations: int = 8) -> EdgePoints:
+               max_iterations: int = 8, derivatives: Gradients | None = None) -> EdgePoints:
     """Canny edge pixels with the high threshold chosen to give about ``target_count`` points.
 
     The count falls as the threshold rises. The search keeps a bracket (a threshold giving too
@@ -85,12 +112,15 @@ def auto_canny(smoothed: NDArray[np.uint8], *, target_count: int, low_ratio: flo
         Relative count error accepted.
     max_iterations : int
         Canny runs at most; the result closest to the target is returned.
+    derivatives : Gradients, optional
+        The image's :func:`gradients`, when already computed.
 
     """
+    if derivatives is None:
+        derivatives = gradients(smoothed)
     if start_threshold is None or not math.isfinite(start_threshold):
-        gx = cv2.Sobel(smoothed, cv2.CV_32F, 1, 0, ksize=3)
-        gy = cv2.Sobel(smoothed, cv2.CV_32F, 0, 1, ksize=3)
-        magnitude = cv2.magnitude(gx, gy)
+        magnitude = cv2.magnitude(derivatives[0].astype(np.float32),
+                                  derivatives[1].astype(np.float32))
         # Edge pixels after non-maximum suppression are roughly the strongest third of the pixels
         # above the threshold: start at the magnitude quantile that leaves 3x the target.
         share = min(0.99, 3.0 * target_count / magnitude.size)
@@ -100,7 +130,7 @@ def auto_canny(smoothed: NDArray[np.uint8], *, target_count: int, low_ratio: flo
     too_many: tuple[float, int] | None = None  # (threshold, count) with count > target
     too_few: tuple[float, int] | None = None
     for _ in range(max_iterations):
-        edges = _canny(smoothed, threshold, low_ratio)
+        edges = _canny(smoothed, threshold, low_ratio, derivatives)
         count = int(cv2.countNonZero(edges))
         tried.append((threshold, edges, count))
         if abs(count - target_count) <= tolerance * target_count:

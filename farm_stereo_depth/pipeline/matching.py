@@ -6,13 +6,31 @@ Two matchers share the descriptor of step 4:
   points on its row (+- a tolerance) with a disparity in range, the one with the smallest sum of
   absolute descriptor differences.
 * :func:`match_dense` is the improved one: each left feature point searches every right pixel of
-  its row in the disparity range. A coarse pass scores every candidate with the 8 box means of
-  the mean image (zero-mean, unit-norm, scored by their dot product: one batched matrix product
-  for all candidates); the three best local minima of that score then get the full 40-value
-  descriptor cost, normalized against gain and offset. The best is refined to sub-pixel disparity
-  and its cost ratio to the runner-up is returned for the uniqueness check; optionally, the
-  left-right check searches the left row for the right pixel's own best match, which must come
-  back to the point.
+  its row in the disparity range. A coarse pass (:mod:`.coarse`) scores every candidate by the
+  zero-mean normalized correlation of the 8 box means of the mean image; the best
+  :data:`FINALISTS` local minima of that cost then get the full 40-value descriptor cost
+  (:mod:`.fine`), normalized against gain and offset. The best is refined to sub-pixel
+  disparity and its cost ratio to the runner-up is returned for the uniqueness check;
+  optionally, the left-right check searches the left row for the right pixel's own best match,
+  which must come back to the point.
+
+Choices made for speed, each measured with every other setting at its default: match counts
+and shares within 1 px of the truth, summed over six rendered farm scenes (straight, curve and
+ramp roads; sunny, partly cloudy, cloudy and watery weather), and on two slanted-plane pairs:
+
+* Two finalists: 15873 matches at 91.8% (one: 15823 at 91.4%; three: 15706 at 91.8%; four:
+  15695 at 91.7%); the planes stay at 100.0% with each.
+* The left-right check takes the right pixel's best left match by the coarse cost alone (the
+  lowest of its row, one ``argmin``), not by the fine cost of its own finalists: 15873 at
+  91.8%, against 15449 at 91.7% (two finalists) and 15357 at 91.7% (three); without the check
+  15064 at 91.2%. It saves the backward fine pass.
+* When the least-squares refinement (:mod:`.refine`) follows, the sub-pixel fit uses the coarse
+  costs on either side of the best finalist (already computed) instead of fine costs there,
+  and skips the walk to a neighbouring fine minimum: 15873 at 91.8% against 15262 at 90.5%, the
+  median error after refinement unchanged (0.04 px on the planes, 0.11 to 0.25 px on the
+  scenes), and two to three fine descriptors less per point. Without the refinement the fine
+  fit stays: on a shifted texture it has half the 95th-percentile error of the coarse fit
+  (0.24 against 0.41 px).
 """
 
 from __future__ import annotations
@@ -22,54 +40,30 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from .descriptor import PAD_PX, BoxMaps, dense_descriptors, descriptors_at, normalize
+from .coarse import CoarseImage, backward_best, coarse_image, forward_search
+from .descriptor import PAD_PX
+from .fine import FineImage, fine_costs, fine_descriptors, fine_image
+from .mean_image import Channels
+from .workspace import Workspace
 
-__all__ = ['DenseMatches', 'MatchImage', 'match_dense', 'match_image', 'match_points']
+__all__ = ['FINALISTS', 'DenseMatches', 'MatchImage', 'match_dense', 'match_image',
+           'match_points', 'subpixel_offset']
 
 #: Local minima of the coarse cost carried into the fine pass.
-_FINALISTS = 3
+FINALISTS = 2
 
 
 @dataclass(frozen=True)
 class MatchImage:
-    """What the improved matcher needs of one image.
+    """What the improved matcher needs of one image: coarse maps and the five channels."""
 
-    Attributes
-    ----------
-    coarse : ndarray of float32, shape (H * W, 8)
-        Box means of the mean image at every pixel, row-major (the coarse descriptor).
-    coarse_inv_norm : ndarray of float32, shape (H * W,)
-        1 / the norm of each coarse descriptor once its mean is removed (0 for flat ones).
-    fine : BoxMaps
-        Box maps of the five channels, for the 40-value descriptor.
-
-    """
-
-    coarse: NDArray[np.float32]
-    coarse_inv_norm: NDArray[np.float32]
-    fine: BoxMaps
+    coarse: CoarseImage
+    sums: FineImage
 
     @property
     def width(self) -> int:
         """Image width in px."""
-        return self.fine.width
-
-    def coarse_unit_at(self, xs: NDArray[np.int64], ys: NDArray[np.int64]) -> NDArray[np.float32]:
-        """Zero-mean, unit-norm coarse descriptors at integer points, shape (N, 8)."""
-        flat = ys * self.width + xs
-        vectors = self.coarse.take(flat, axis=0)
-        vectors = vectors - vectors.mean(axis=1, keepdims=True)
-        return np.asarray(vectors * self.coarse_inv_norm.take(flat)[:, None], np.float32)
-
-    def fine_at(self, xs: NDArray[np.int64], ys: NDArray[np.int64],
-                normalization: str) -> NDArray[np.float32]:
-        """40-value descriptors at integer points, shape xs.shape + (8, 5), normalized."""
-        desc = descriptors_at(self.fine, xs, ys)
-        if normalization == 'zero_mean_unit':
-            return normalize(desc)
-        if normalization == 'zero_mean':
-            return np.asarray(desc - desc.mean(axis=-2, keepdims=True), np.float32)
-        return desc
+        return self.sums.width
 
 
 @dataclass(frozen=True)
@@ -85,43 +79,23 @@ class DenseMatches:
     cost: NDArray[np.float32]
     ratio: NDArray[np.float32]
 
-
-def match_image(mean_maps: BoxMaps, channel_maps: BoxMaps) -> MatchImage:
-    """Precompute the matcher's view of an image from its box maps."""
-    vectors = dense_descriptors(mean_maps).reshape(-1, 8)
-    total = vectors @ _ONES
-    squares = np.einsum('ij,ij->i', vectors, vectors)
-    centred_sq = np.maximum(squares - total * total / 8.0, 0.0)
-    # A flat neighbourhood has no direction: its coarse score is 0 against everything.
-    inv_norm = np.where(centred_sq > 1e-6, 1.0 / np.sqrt(np.maximum(centred_sq, 1e-12)), 0.0)
-    return MatchImage(coarse=vectors, coarse_inv_norm=inv_norm.astype(np.float32),
-                      fine=channel_maps)
+    @staticmethod
+    def joined(first: DenseMatches, second: DenseMatches, offset: int) -> DenseMatches:
+        """Join the matches of two runs, the second's on left points numbered from ``offset``."""
+        return DenseMatches(
+            left_index=np.concatenate([first.left_index, second.left_index + offset]),
+            disparity_px=np.concatenate([first.disparity_px, second.disparity_px]),
+            cost=np.concatenate([first.cost, second.cost]),
+            ratio=np.concatenate([first.ratio, second.ratio]))
 
 
-_ONES = np.ones(8, np.float32)
-
-
-def _finalists(costs: NDArray[np.float32], count: int) -> NDArray[np.int64]:
-    """Column indices of the ``count`` lowest local minima of each row, best first."""
-    minima = costs.copy()
-    inner = (costs[:, 1:-1] <= costs[:, :-2]) & (costs[:, 1:-1] <= costs[:, 2:])
-    minima[:, 1:-1][~inner] = np.inf
-    minima[:, 0][costs[:, 0] > costs[:, 1]] = np.inf
-    minima[:, -1][costs[:, -1] > costs[:, -2]] = np.inf
-    count = min(count, costs.shape[1])
-    part = np.argpartition(minima, count - 1, axis=1)[:, :count]
-    order = np.argsort(np.take_along_axis(minima, part, axis=1), axis=1)
-    return np.take_along_axis(part, order, axis=1)
-
-
-def _fine_costs(src_desc: NDArray[np.float32], dst: MatchImage, xs: NDArray[np.int64],
-                ys: NDArray[np.int64], normalization: str) -> NDArray[np.float32]:
-    """Mean absolute descriptor difference; src (N, 8, C), xs and ys (N, K)."""
-    inside = (xs >= PAD_PX) & (xs < dst.width - PAD_PX)
-    dst_desc = dst.fine_at(np.clip(xs, PAD_PX, dst.width - PAD_PX - 1), ys, normalization)
-    costs = np.abs(dst_desc - src_desc[:, None]).mean(axis=(-2, -1), dtype=np.float32)
-    costs[~inside] = np.inf
-    return np.asarray(costs, np.float32)
+def match_image(channels: Channels, *, max_disparity_px: float, workspace: Workspace,
+                name: str) -> MatchImage:
+    """Precompute the matcher's view of an image; its arrays are ``workspace`` buffers."""
+    guard = int(np.floor(max_disparity_px)) + 1
+    return MatchImage(
+        coarse=coarse_image(channels.mean_u8, guard=guard, workspace=workspace, name=name),
+        sums=fine_image(channels.stack))
 
 
 def subpixel_offset(c_minus: NDArray[np.float32], c0: NDArray[np.float32],
@@ -138,31 +112,11 @@ def subpixel_offset(c_minus: NDArray[np.float32], c0: NDArray[np.float32],
     return np.clip(offset, -0.5, 0.5).astype(np.float32)
 
 
-def _coarse_finalists(src_xy: NDArray[np.int64], src_unit: NDArray[np.float32],
-                      dst: MatchImage, disparities: NDArray[np.int64],
-                      sign: int) -> tuple[NDArray[np.int64], NDArray[np.bool_]]:
-    """Disparities (N, F) of the best coarse local minima along each point's row, and validity.
-
-    The destination column is ``src x - sign * d`` for each d of ``disparities``.
-    """
-    xs, ys = src_xy[:, 0], src_xy[:, 1]
-    n, m = xs.shape[0], disparities.shape[0]
-    dst_x = xs[:, None] - sign * disparities[None, :]
-    valid = (dst_x >= PAD_PX) & (dst_x < dst.width - PAD_PX)
-    flat = np.where(valid, ys[:, None] * dst.width + dst_x, 0).ravel()
-    gathered = dst.coarse.take(flat, axis=0).reshape(n, m, 8)
-    score = (gathered @ src_unit[:, :, None])[:, :, 0] * dst.coarse_inv_norm.take(flat).reshape(
-        n, m)
-    costs = 1.0 - score
-    costs[~valid] = np.inf
-    finalists = _finalists(costs, _FINALISTS)
-    ok = np.isfinite(np.take_along_axis(costs, finalists, axis=1))
-    return disparities[finalists], ok
-
-
 def match_dense(left_xy: NDArray[np.int32], left: MatchImage, right: MatchImage, *,
                 min_disparity_px: float, max_disparity_px: float, subpixel: bool,
-                normalization: str, left_right_tolerance_px: float | None) -> DenseMatches:
+                normalization: str, left_right_tolerance_px: float | None,
+                fine_subpixel: bool = True, max_ratio: float = 1.0,
+                max_cost: float = 0.0) -> DenseMatches:
     """Match left points by searching every right pixel of their row (the improved matcher).
 
     Parameters
@@ -170,11 +124,19 @@ def match_dense(left_xy: NDArray[np.int32], left: MatchImage, right: MatchImage,
     left_xy : ndarray of int32, shape (N, 2)
         Left points, each with a full 5x5 neighbourhood.
     left, right : MatchImage
-        The two images, precomputed by :func:`match_image`.
+        The two images, precomputed by :func:`match_image` with at least ``max_disparity_px``.
     min_disparity_px, max_disparity_px : float
         Disparity range searched (integer steps inside it).
     subpixel : bool
-        Refine the disparity by equiangular line fitting of the fine cost.
+        Refine the disparity by equiangular line fitting of the cost.
+    fine_subpixel : bool
+        Fit (and first walk to the fine minimum next to the best finalist) on the fine cost of
+        the two neighbouring disparities; False fits the coarse costs, which are already known,
+        and is meant for when a finer refinement follows (see the module notes).
+    max_ratio, max_cost : float
+        Matches with a best / second-best cost ratio above ``max_ratio`` (when below 1), or a
+        cost above ``max_cost`` (when above 0), are dropped before the left-right check, which
+        then has fewer points to check; the caller may apply the same limits again.
     normalization : str
         Of the 40-value descriptor: 'none', 'zero_mean' or 'zero_mean_unit'.
     left_right_tolerance_px : float or None
@@ -183,20 +145,30 @@ def match_dense(left_xy: NDArray[np.int32], left: MatchImage, right: MatchImage,
     """
     d_low = int(np.ceil(min_disparity_px))
     d_high = int(np.floor(max_disparity_px))
-    disparities = np.arange(d_low, d_high + 1, dtype=np.int64)
     n = left_xy.shape[0]
-    if n == 0 or disparities.size < 3:
+    if n == 0 or d_high - d_low + 1 < 3:
         z = np.zeros(0, np.float32)
         return DenseMatches(np.zeros(0, np.int64), z, z.copy(), z.copy())
-    xy = left_xy.astype(np.int64)
-    xs, ys = xy[:, 0], xy[:, 1]
-    src_desc = left.fine_at(xs, ys, normalization)
-    cand_d, ok = _coarse_finalists(xy, left.coarse_unit_at(xs, ys), right, disparities, 1)
+    # A point whose search the left border of the right image cut short may have its true match
+    # outside the image, and the best of what is left is then wrong but can look unique: like
+    # SGBM, match only points whose whole disparity range is inside the right image. They are
+    # left out before the search, not after it.
+    searched = np.nonzero(left_xy[:, 0].astype(np.int64) - d_high - 1 >= PAD_PX)[0]
+    n = searched.shape[0]
+    if n == 0:
+        z = np.zeros(0, np.float32)
+        return DenseMatches(np.zeros(0, np.int64), z, z.copy(), z.copy())
+    xs = left_xy[searched, 0].astype(np.int64)
+    ys = left_xy[searched, 1].astype(np.int64)
+    src = fine_descriptors(left.sums, xs, ys, normalization)
+    search = forward_search(left.coarse, right.coarse, xs, ys, d_low=d_low, d_high=d_high,
+                            count=FINALISTS)
+    cand_d, ok = search.finalists, search.valid
     rows = np.arange(n)
 
     def fine(d: NDArray[np.int64]) -> NDArray[np.float32]:
-        return _fine_costs(src_desc, right, xs[:, None] - d, np.broadcast_to(ys[:, None], d.shape),
-                           normalization)
+        return fine_costs(src, right.sums, xs[:, None] - d, np.broadcast_to(ys[:, None], d.shape),
+                          normalization)
 
     cand_cost = fine(cand_d)
     cand_cost[~ok] = np.inf
@@ -204,25 +176,32 @@ def match_dense(left_xy: NDArray[np.int32], left: MatchImage, right: MatchImage,
     best_d = cand_d[rows, order[:, 0]]
     best_cost = cand_cost[rows, order[:, 0]]
     second_cost = cand_cost[rows, order[:, 1]] if cand_d.shape[1] > 1 else np.full(n, np.inf)
-    # Walk to the fine minimum next to the coarse one, then fit through its neighbours.
-    side = fine(best_d[:, None] + np.array([-1, 1]))
-    step = np.where(side[:, 0] < np.minimum(best_cost, side[:, 1]), -1,
-                    np.where(side[:, 1] < best_cost, 1, 0))
-    moved = step != 0
-    c_minus, c_plus = side[:, 0].copy(), side[:, 1].copy()
-    if moved.any():
-        centre_d = best_d[moved] + step[moved]
-        far = _fine_costs(src_desc[moved], right, (xs[moved] - centre_d - step[moved])[:, None],
-                          ys[moved][:, None], normalization)[:, 0]
-        old = best_cost[moved]
-        new_cost = np.where(step[moved] < 0, side[moved, 0], side[moved, 1])
-        c_minus[moved] = np.where(step[moved] < 0, far, old)
-        c_plus[moved] = np.where(step[moved] < 0, old, far)
-        best_cost[moved] = new_cost
-        best_d[moved] = centre_d
+    if fine_subpixel:
+        # Walk to the fine minimum next to the coarse one, then fit through its neighbours.
+        side = fine(best_d[:, None] + np.array([-1, 1]))
+        step = np.where(side[:, 0] < np.minimum(best_cost, side[:, 1]), -1,
+                        np.where(side[:, 1] < best_cost, 1, 0))
+        moved = step != 0
+        c_minus, c_plus = side[:, 0].copy(), side[:, 1].copy()
+        if moved.any():
+            centre_d = best_d[moved] + step[moved]
+            src_moved = np.ascontiguousarray(src[:, :, moved])
+            far_x = (xs[moved] - centre_d - step[moved])[:, None]
+            far = fine_costs(src_moved, right.sums, far_x, ys[moved][:, None],
+                             normalization)[:, 0]
+            old = best_cost[moved]
+            new_cost = np.where(step[moved] < 0, side[moved, 0], side[moved, 1])
+            c_minus[moved] = np.where(step[moved] < 0, far, old)
+            c_plus[moved] = np.where(step[moved] < 0, old, far)
+            best_cost[moved] = new_cost
+            best_d[moved] = centre_d
+        c_fit = best_cost
+    else:
+        c_minus, c_plus = search.cost_at(best_d - 1), search.cost_at(best_d + 1)
+        c_fit = search.cost_at(best_d)
     disparity = best_d.astype(np.float32)
     if subpixel:
-        disparity += subpixel_offset(c_minus, best_cost, c_plus)
+        disparity += subpixel_offset(c_minus, c_fit, c_plus)
     with np.errstate(invalid='ignore', divide='ignore'):
         ratio = np.where(np.isfinite(second_cost),
                          best_cost / np.maximum(second_cost, 1e-6), 0.0).astype(np.float32)
@@ -230,34 +209,22 @@ def match_dense(left_xy: NDArray[np.int32], left: MatchImage, right: MatchImage,
     # A minimum at the end of the range cannot be told from one beyond it.
     keep = (np.isfinite(best_cost) & np.isfinite(c_minus) & np.isfinite(c_plus)
             & (best_d > d_low) & (best_d < d_high))
+    if max_ratio < 1.0:
+        keep &= ratio <= max_ratio
+    if max_cost > 0.0:
+        keep &= best_cost <= max_cost
     if left_right_tolerance_px is not None:
-        keep &= _left_right_ok(xy, disparity, disparities, left, right, keep,
-                               max(1.0, left_right_tolerance_px), normalization)
+        index = np.nonzero(keep)[0]
+        if index.size:
+            rx = np.rint(xs[index] - disparity[index]).astype(np.int64)
+            back_d = backward_best(left.coarse, right.coarse, rx, ys[index], d_low=d_low,
+                                   d_high=d_high)
+            back_ok = (back_d >= 0) & (np.abs(rx + back_d - xs[index])
+                                       <= max(1.0, left_right_tolerance_px))
+            keep[index[~back_ok]] = False
     index = np.nonzero(keep)[0]
-    return DenseMatches(left_index=index, disparity_px=disparity[index],
+    return DenseMatches(left_index=searched[index], disparity_px=disparity[index],
                         cost=best_cost[index].astype(np.float32), ratio=ratio[index])
-
-
-def _left_right_ok(left_xy: NDArray[np.int64], disparity: NDArray[np.float32],
-                   disparities: NDArray[np.int64], left: MatchImage, right: MatchImage,
-                   keep: NDArray[np.bool_], tolerance_px: float,
-                   normalization: str) -> NDArray[np.bool_]:
-    """Whether the best left match of each matched right pixel lies within tolerance."""
-    ok = np.zeros(left_xy.shape[0], bool)
-    index = np.nonzero(keep)[0]
-    if index.size == 0:
-        return ok
-    rx = np.rint(left_xy[index, 0] - disparity[index]).astype(np.int64)
-    ry = left_xy[index, 1]
-    right_xy = np.stack([rx, ry], axis=1)
-    cand_d, valid = _coarse_finalists(right_xy, right.coarse_unit_at(rx, ry), left, disparities,
-                                      -1)
-    costs = _fine_costs(right.fine_at(rx, ry, normalization), left, rx[:, None] + cand_d,
-                        np.broadcast_to(ry[:, None], cand_d.shape), normalization)
-    costs[~valid] = np.inf
-    back_x = rx + cand_d[np.arange(index.size), np.argmin(costs, axis=1)]
-    ok[index] = np.abs(back_x - left_xy[index, 0]) <= tolerance_px
-    return ok
 
 
 def match_points(left_xy: NDArray[np.int32], left_desc: NDArray[np.float32],

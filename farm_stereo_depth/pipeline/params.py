@@ -62,9 +62,15 @@ class PipelineParams:
     gaussian_kernel_px: int = _param(9, 'Gaussian smoothing kernel size before Canny, odd '
                                      '(paper: 9)', low=1, high=31)
     gaussian_sigma_px: float = _param(1.0, 'Gaussian sigma in px (paper: 1)', low=0.1, high=10.0)
-    target_feature_count: int = _param(4000, 'feature points wanted in the left image when '
-                                       'canny_auto is true (paper: about 4000)',
-                                       low=50, high=100000)
+    target_feature_count: int = _param(
+        6000, 'feature points wanted in the left image when canny_auto is true (paper: about '
+        '4000; improved uses 6000 for the density of the dense map)', low=50, high=100000)
+    feature_balance: bool = _param(
+        True, 'improved: spread the Canny points evenly over the uniformity blocks (strongest '
+        'edges first in each block)')
+    feature_oversample: float = _param(
+        3.0, 'improved, with feature_balance: Canny candidates per point kept', low=1.0,
+        high=20.0)
     # Step 3: uniformity.
     uniformity_cols: int = _param(5, 'uniformity blocks across (paper: 5)', low=1, high=64)
     uniformity_rows: int = _param(5, 'uniformity blocks down (paper: 5)', low=1, high=64)
@@ -75,7 +81,10 @@ class PipelineParams:
         choices=DESCRIPTOR_NORMALIZATIONS)
     # Step 5: matching.
     min_disparity_px: float = _param(1.0, 'smallest disparity searched, px', low=0.0, high=1024.0)
-    max_disparity_px: float = _param(96.0, 'largest disparity searched, px', low=1.0, high=1024.0)
+    max_disparity_px: float = _param(
+        64.0, 'largest disparity searched, px (64: depth >= 1.3 m at fx 700 px, B 0.12 m); '
+        'left points nearer the left border than this are not matched by improved',
+        low=1.0, high=1024.0)
     min_depth_m: float = _param(0.0, 'nearest depth kept, m (0: no limit; narrows the disparity '
                                 'range)', low=0.0, high=1000.0)
     max_depth_m: float = _param(0.0, 'farthest depth kept, m (0: no limit; narrows the '
@@ -118,9 +127,12 @@ class PipelineParams:
     # Step 8: dense map.
     dense_map: bool = _param(True, 'interpolate the sparse depths into a dense depth image')
     dense_max_distance_px: float = _param(
-        24.0, 'dense map: pixels farther than this from every match are unknown (NaN), px',
+        32.0, 'dense map: pixels farther than this from every match are unknown (NaN), px',
         low=1.0, high=1000.0)
-    dense_downscale: int = _param(2, 'dense map: interpolate on a grid this many times coarser, '
+    dense_max_edge_px: float = _param(
+        96.0, 'dense map: triangles with a longer edge are not interpolated (they bridge gaps '
+        'where the surface may not be planar), px', low=1.0, high=10000.0)
+    dense_downscale: int = _param(4, 'dense map: interpolate on a grid this many times coarser, '
                                   'then resize', low=1, high=8)
 
     def __post_init__(self) -> None:

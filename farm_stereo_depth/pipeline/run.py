@@ -14,26 +14,43 @@ Methods (``PipelineParams.method``):
     OpenCV SIFT with Lowe's ratio test under the same epipolar and disparity constraints.
 ``sgbm``
     OpenCV StereoSGBM; its disparity at the left Canny points counts as its matches.
+
+Speed. With ``threads=2`` (the default) the steps that do not depend on each other run side by
+side (:mod:`.parallel`): the two images' channels and smoothing; the left image's Canny points
+next to both images' coarse maps; the matching of a first share of the left points next to the
+right image's points and then the rest of the matching; the energy filter and the dense map's
+triangulation next to the sub-pixel refinement of every initial match (the kept ones are taken
+afterwards). The result does not depend on the thread count. On this project's 2-core VM, six
+farm scenes and two planes, one pipeline, median total per 640x480 pair: 29 ms with two threads,
+43 ms with one, when the machine is otherwise idle (with the other core busy, two threads are no
+faster than one). The first version took 135-149 ms on the same pairs with its own defaults
+(4000 points, disparities up to 96); the present code with those settings takes 24 / 33 ms.
+Every module says what it does for speed and what that was measured to cost or save.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable
+import threading
 import time
+from types import TracebackType
 from typing import TypeVar
 
 import cv2
 import numpy as np
 from numpy.typing import NDArray
 
+from .balance import balance_points
 from .calibration import Calibration
-from .dense import dense_disparity
-from .descriptor import box_maps, descriptors_at, normalize, valid_support
+from .dense import DensePlan, interpolate, plan_dense
+from .descriptor import valid_support
 from .energy import energy
 from .errors import ImageError
-from .features import EdgePoints, auto_canny, canny_points, smooth
-from .matching import match_dense, match_image, match_points
+from .features import EdgePoints, Gradients, auto_canny, canny_points, gradients, smooth
+from .fine import FineImage, fine_descriptors, fine_image
+from .matching import DenseMatches, MatchImage, match_dense, match_image, match_points
 from .mean_image import Channels, as_rgb, five_channels
+from .parallel import SideBySide
 from .params import PipelineParams
 from .refine import refine_disparity
 from .result import Matches, PipelineResult
@@ -41,26 +58,37 @@ from .sgbm import sgbm_disparity
 from .sift import sift_match
 from .triangulation import depth_from_disparity, points_from_disparity
 from .uniformity import uniformity
+from .workspace import Workspace
 
 __all__ = ['MIN_IMAGE_SIZE_PX', 'StereoPipeline', 'compute_depth']
 
 #: Smallest width and height the pipeline accepts.
 MIN_IMAGE_SIZE_PX = 16
+#: Share of the left points the calling thread matches while the worker first finds the right
+#: image's points (~2.3 ms, against ~22 ms of matching at 640x480): both then end together.
+_FIRST_SHARE = 0.55
 
 T = TypeVar('T')
 
 
 class _Timer:
-    """Stage timings in ms, in the order the stages ran."""
+    """Stage timings in ms, in the order the stages ran; safe to use from two threads.
+
+    A stage's time is the sum of its steps' times, in whichever thread they ran: with the two
+    images side by side, stages overlap and their sum exceeds ``total`` (the frame's wall time).
+    """
 
     def __init__(self) -> None:
         self.ms: dict[str, float] = {}
         self._start = time.perf_counter()
+        self._lock = threading.Lock()
 
     def run(self, stage: str, func: Callable[[], T]) -> T:
         start = time.perf_counter()
         value = func()
-        self.ms[stage] = self.ms.get(stage, 0.0) + (time.perf_counter() - start) * 1e3
+        elapsed = (time.perf_counter() - start) * 1e3
+        with self._lock:
+            self.ms[stage] = self.ms.get(stage, 0.0) + elapsed
         return value
 
     def total(self) -> dict[str, float]:
@@ -86,12 +114,38 @@ class StereoPipeline:
     """The depth pipeline with its parameters and what it carries from frame to frame.
 
     Between frames it keeps the Canny threshold found by the automatic mode, which warm-starts
-    the next frame's search (usually one or two Canny runs instead of four or five).
+    the next frame's search (usually one or two Canny runs instead of four or five), and its
+    scratch buffers (:class:`.workspace.Workspace`), so that a frame of the same size needs no
+    fresh memory. Nothing of a result lives in those buffers.
+
+    Parameters
+    ----------
+    params : PipelineParams, optional
+        Defaults: the ``improved`` method.
+    threads : int
+        1 or 2: with 2, the steps of the two images that do not depend on each other run side
+        by side on a worker thread (:mod:`.parallel`); the result is the same.
+
+    A pipeline processes one frame at a time. Use it as a context manager, or call
+    :meth:`close`, to end its worker thread when done with it.
     """
 
-    def __init__(self, params: PipelineParams | None = None) -> None:
+    def __init__(self, params: PipelineParams | None = None, *, threads: int = 2) -> None:
         self.params = params if params is not None else PipelineParams()
         self._last_threshold: float | None = None
+        self._workspace = Workspace()
+        self._side_by_side = SideBySide(threads)
+
+    def close(self) -> None:
+        """End the worker thread; the pipeline stays usable (it starts a new one if needed)."""
+        self._side_by_side.close()
+
+    def __enter__(self) -> StereoPipeline:
+        return self
+
+    def __exit__(self, kind: type[BaseException] | None, value: BaseException | None,
+                 trace: TracebackType | None) -> None:
+        self.close()
 
     def process(self, left: NDArray[np.generic], right: NDArray[np.generic],
                 calibration: Calibration) -> PipelineResult:
@@ -117,49 +171,100 @@ class StereoPipeline:
         height, width = left_rgb.shape[:2]
         d_min, d_max = params.disparity_range_px(calibration.focal_baseline_px_m)
         timer = _Timer()
-        ch_l = timer.run('mean_image', lambda: five_channels(left_rgb))
-        ch_r = timer.run('mean_image', lambda: five_channels(right_rgb))
-        pts_l, pts_r = timer.run('features', lambda: self._features(ch_l, ch_r))
+        both = self._side_by_side.both
+        method = params.method
+        dense_search = method == 'improved' and params.dense_right_search
+        # The two images side by side: channels and smoothing; then the left Canny points
+        # (their threshold is the right image's) next to both images' matcher views; then the
+        # improved matcher, which needs only the left points, next to the right points.
+        prep_l, prep_r = both(lambda: self._prepare(left_rgb, 'left', timer),
+                              lambda: self._prepare(right_rgb, 'right', timer))
+        ch_l, ch_r = prep_l[0], prep_r[0]
+
+        def view(prep: _Prepared, name: str) -> MatchImage | None:
+            if not dense_search:
+                return None
+            return timer.run('descriptor', lambda: match_image(
+                prep[0], max_disparity_px=d_max, workspace=self._workspace, name=name))
+
+        pts_l, (image_r, image_l) = both(
+            lambda: timer.run('features', lambda: self._left_points(prep_l)),
+            lambda: (view(prep_r, 'right'), view(prep_l, 'left')))
+
+        def right_points() -> EdgePoints:
+            return timer.run('features', lambda: self._right_points(prep_r, pts_l))
+
+        if image_l is not None and image_r is not None:
+            pts_r, initial = self._match_dense(pts_l, image_l, image_r, d_min, d_max, timer,
+                                               right_points)
+        else:
+            pts_r = right_points()
+            if method in ('improved', 'paper'):
+                initial = self._match_descriptors(ch_l, ch_r, pts_l, pts_r, d_min, d_max, timer)
+            elif method == 'sift':
+                initial = timer.run('matching', lambda: self._match_sift(ch_l, ch_r, d_min,
+                                                                         d_max))
+            else:
+                initial = timer.run('matching', lambda: self._match_sgbm(
+                    ch_l, ch_r, pts_l, d_min, d_max))
         uni_l = timer.run('uniformity', lambda: uniformity(
             pts_l.xy, width=width, height=height, cols=params.uniformity_cols,
             rows=params.uniformity_rows))
         uni_r = timer.run('uniformity', lambda: uniformity(
             pts_r.xy, width=width, height=height, cols=params.uniformity_cols,
             rows=params.uniformity_rows))
-
-        method = params.method
-        if method in ('improved', 'paper'):
-            initial = self._match_descriptors(ch_l, ch_r, pts_l, pts_r, d_min, d_max, timer)
-        elif method == 'sift':
-            initial = timer.run('matching', lambda: self._match_sift(ch_l, ch_r, d_min, d_max))
-        else:
-            initial = timer.run('matching', lambda: self._match_sgbm(
-                ch_l, ch_r, pts_l, d_min, d_max))
         left_xy, disparity, cost, confidence, dense_sgbm = initial
         initial_count = int(disparity.shape[0])
 
-        if params.energy_filter and method in ('improved', 'paper') and initial_count:
-            right_xy = left_xy - np.stack([disparity, np.zeros_like(disparity)], axis=1)
-            p = timer.run('energy_filter', lambda: energy(
-                left_xy, right_xy, radius_px=params.energy_radius_px))
-            kept = p >= params.energy_min_ratio
-            left_xy, disparity, cost = left_xy[kept], disparity[kept], cost[kept]
-            confidence = confidence[kept] * p[kept].astype(np.float32)
-        kept_ratio = disparity.shape[0] / initial_count if initial_count else float('nan')
-        if method == 'improved' and params.subpixel and params.subpixel_refine:
-            disparity = timer.run('subpixel_refine', lambda: refine_disparity(
-                ch_l.mean, ch_r.mean, left_xy, disparity,
-                half_width_px=params.refine_half_width_px,
+        filtered = params.energy_filter and method in ('improved', 'paper') and initial_count > 0
+        refined = method == 'improved' and params.subpixel and params.subpixel_refine
+
+        def refine(xy: NDArray[np.float32], d: NDArray[np.float32]) -> NDArray[np.float32]:
+            # The exact channel sums: 5 x the mean images, and the refinement ignores scale.
+            return timer.run('subpixel_refine', lambda: refine_disparity(
+                ch_l.sum_u16, ch_r.sum_u16, xy, d, half_width_px=params.refine_half_width_px,
                 half_height_px=params.refine_half_height_px))
+
+        planned = dense_sgbm is None and params.dense_map
+
+        def filter_and_plan() -> tuple[NDArray[np.float64] | None, NDArray[np.bool_],
+                                       DensePlan | None]:
+            p = None
+            kept = np.ones(initial_count, bool)
+            if filtered:
+                right_xy = left_xy - np.stack([disparity, np.zeros_like(disparity)], axis=1)
+                p = timer.run('energy_filter', lambda: energy(
+                    left_xy, right_xy, radius_px=params.energy_radius_px))
+                kept = p >= params.energy_min_ratio
+            # The triangulation needs only where the kept matches are, not their disparities.
+            plan = timer.run('dense_map', lambda: plan_dense(
+                left_xy[kept], width=width, height=height,
+                max_distance_px=params.dense_max_distance_px, downscale=params.dense_downscale,
+                max_edge_px=params.dense_max_edge_px)) if planned else None
+            return p, kept, plan
+
+        if refined and self._side_by_side.threads > 1:
+            # Each match is refined on its own: all of them on the worker, next to the energy
+            # filter and the triangulation, and the kept ones taken afterwards.
+            (p, kept, plan), refined_all = self._side_by_side.both(
+                filter_and_plan, lambda: refine(left_xy, disparity))
+            new_disparity = refined_all[kept]
+        else:
+            p, kept, plan = filter_and_plan()
+            new_disparity = (refine(left_xy[kept], disparity[kept]) if refined
+                             else disparity[kept])
+        left_xy, cost, disparity = left_xy[kept], cost[kept], new_disparity
+        confidence = confidence[kept] * p[kept].astype(np.float32) if p is not None \
+            else confidence[kept]
+        kept_ratio = disparity.shape[0] / initial_count if initial_count else float('nan')
 
         matches = timer.run('triangulation', lambda: _matches(
             left_xy, disparity, cost, confidence, calibration))
         if dense_sgbm is not None:
             dense = dense_sgbm
-        elif params.dense_map:
-            dense = timer.run('dense_map', lambda: dense_disparity(
-                matches.left_xy, matches.disparity_px, width=width, height=height,
-                max_distance_px=params.dense_max_distance_px, downscale=params.dense_downscale))
+        elif plan is not None:
+            dense_plan = plan
+            dense = timer.run('dense_map', lambda: interpolate(dense_plan, matches.disparity_px))
         else:
             dense = np.full((height, width), np.nan, np.float32)
         depth = timer.run('dense_map', lambda: depth_from_disparity(dense, calibration))
@@ -170,60 +275,106 @@ class StereoPipeline:
             depth_m=depth, disparity_px=dense, canny_high_threshold=pts_l.high_threshold,
             timings_ms=timer.total())
 
-    # Step 2, for both images: the right image uses the left image's threshold.
-    def _features(self, ch_l: Channels, ch_r: Channels) -> tuple[EdgePoints, EdgePoints]:
+    # Steps 1 and 2 for one image: channels, then the smoothed mean and its derivatives.
+    def _prepare(self, rgb: NDArray[np.uint8], name: str, timer: _Timer) -> _Prepared:
         p = self.params
-        kernel, sigma = p.gaussian_kernel_px, p.gaussian_sigma_px
-        smooth_l = smooth(ch_l.mean_u8, kernel_px=kernel, sigma_px=sigma)
-        smooth_r = smooth(ch_r.mean_u8, kernel_px=kernel, sigma_px=sigma)
+        channels = timer.run('mean_image', lambda: five_channels(
+            rgb, workspace=self._workspace, name=name))
+
+        def smoothed() -> tuple[NDArray[np.uint8], Gradients]:
+            image = smooth(channels.mean_u8, kernel_px=p.gaussian_kernel_px,
+                           sigma_px=p.gaussian_sigma_px)
+            # Sobel once per image, shared by every Canny run.
+            return image, gradients(image)
+
+        image, derivatives = timer.run('features', smoothed)
+        return channels, image, derivatives
+
+    # Step 2: the left image's points; the right image then uses the left image's threshold.
+    def _left_points(self, prep: _Prepared) -> EdgePoints:
+        p = self.params
+        _, smooth_l, grad_l = prep
+        balance = p.method == 'improved' and p.feature_balance
+        wanted = p.target_feature_count
         if p.canny_auto:
-            left = auto_canny(smooth_l, target_count=p.target_feature_count,
-                              low_ratio=p.canny_low_ratio, start_threshold=self._last_threshold)
+            count = int(round(wanted * p.feature_oversample)) if balance else wanted
+            left = auto_canny(smooth_l, target_count=count, low_ratio=p.canny_low_ratio,
+                              start_threshold=self._last_threshold,
+                              tolerance=0.15 if balance else 0.05, derivatives=grad_l)
             self._last_threshold = left.high_threshold
         else:
             left = canny_points(smooth_l, high_threshold=p.canny_high_threshold,
-                                low_ratio=p.canny_low_ratio)
+                                low_ratio=p.canny_low_ratio, derivatives=grad_l)
+        if balance:
+            left = balance_points(left, smooth_l, target_count=wanted, cols=p.uniformity_cols,
+                                  rows=p.uniformity_rows)
+        return left
+
+    def _right_points(self, prep: _Prepared, left: EdgePoints) -> EdgePoints:
+        p = self.params
+        _, smooth_r, grad_r = prep
         right = canny_points(smooth_r, high_threshold=left.high_threshold,
-                             low_ratio=p.canny_low_ratio)
-        return left, right
+                             low_ratio=p.canny_low_ratio, derivatives=grad_r)
+        if p.method == 'improved' and p.feature_balance:
+            right = balance_points(right, smooth_r, target_count=p.target_feature_count,
+                                   cols=p.uniformity_cols, rows=p.uniformity_rows)
+        return right
+
+    # Step 5, the improved matcher: every left point searches its whole row in the right image.
+    def _match_dense(self, pts_l: EdgePoints, image_l: MatchImage, image_r: MatchImage,
+                     d_min: float, d_max: float, timer: _Timer,
+                     right_points: Callable[[], EdgePoints]) -> tuple[EdgePoints, _Initial]:
+        p = self.params
+        width, height = image_l.width, image_l.coarse.height
+        lxy = pts_l.xy[valid_support(pts_l.xy[:, 0], pts_l.xy[:, 1], width=width, height=height)]
+
+        def search(points: NDArray[np.int32]) -> DenseMatches:
+            return timer.run('matching', lambda: match_dense(
+                points, image_l, image_r, min_disparity_px=d_min, max_disparity_px=d_max,
+                subpixel=p.subpixel, normalization=p.descriptor_normalization,
+                left_right_tolerance_px=p.left_right_tolerance_px if p.left_right_check
+                else None, fine_subpixel=not (p.subpixel and p.subpixel_refine),
+                max_ratio=p.uniqueness_ratio, max_cost=p.max_descriptor_cost))
+
+        if self._side_by_side.threads < 2:
+            pts_r = right_points()
+            found = search(lxy)
+        else:
+            # Each point is matched on its own: a first share here, the rest on the worker
+            # after the right image's points, so that both threads end about together.
+            split = int(round(_FIRST_SHARE * lxy.shape[0]))
+            first, (pts_r, second) = self._side_by_side.both(
+                lambda: search(lxy[:split]), lambda: (right_points(), search(lxy[split:])))
+            found = DenseMatches.joined(first, second, split)
+        keep = np.ones(found.left_index.shape[0], bool)
+        if p.uniqueness_ratio < 1.0:
+            keep &= found.ratio <= p.uniqueness_ratio
+        if p.max_descriptor_cost > 0:
+            keep &= found.cost <= p.max_descriptor_cost
+        idx = found.left_index[keep]
+        confidence = np.clip(1.0 - found.ratio[keep], 0.0, 1.0).astype(np.float32)
+        return pts_r, (lxy[idx].astype(np.float32), found.disparity_px[keep], found.cost[keep],
+                       confidence, None)
 
     def _match_descriptors(self, ch_l: Channels, ch_r: Channels, pts_l: EdgePoints,
                            pts_r: EdgePoints, d_min: float, d_max: float,
                            timer: _Timer) -> _Initial:
         p = self.params
-        height, width = ch_l.mean.shape
+        height, width = ch_l.mean_u8.shape
         lxy = pts_l.xy[valid_support(pts_l.xy[:, 0], pts_l.xy[:, 1], width=width, height=height)]
-        maps_l = timer.run('descriptor', lambda: box_maps(ch_l.stack))
-        maps_r = timer.run('descriptor', lambda: box_maps(ch_r.stack))
         improved = p.method == 'improved'
-        if improved and p.dense_right_search:
-            image_l = timer.run('descriptor', lambda: match_image(box_maps(ch_l.mean), maps_l))
-            image_r = timer.run('descriptor', lambda: match_image(box_maps(ch_r.mean), maps_r))
-            found = timer.run('matching', lambda: match_dense(
-                lxy, image_l, image_r, min_disparity_px=d_min, max_disparity_px=d_max,
-                subpixel=p.subpixel, normalization=p.descriptor_normalization,
-                left_right_tolerance_px=p.left_right_tolerance_px if p.left_right_check
-                else None))
-            keep = np.ones(found.left_index.shape[0], bool)
-            if p.uniqueness_ratio < 1.0:
-                keep &= found.ratio <= p.uniqueness_ratio
-            if p.max_descriptor_cost > 0:
-                keep &= found.cost <= p.max_descriptor_cost
-            idx = found.left_index[keep]
-            ratio = found.ratio[keep]
-            confidence = np.clip(1.0 - ratio, 0.0, 1.0).astype(np.float32)
-            return (lxy[idx].astype(np.float32), found.disparity_px[keep], found.cost[keep],
-                    confidence, None)
         # The paper's matcher, or the improved one restricted to right feature points.
         rxy = pts_r.xy[valid_support(pts_r.xy[:, 0], pts_r.xy[:, 1], width=width, height=height)]
+        normalization = p.descriptor_normalization if improved else 'none'
+        sums_l, sums_r = fine_image(ch_l.stack), fine_image(ch_r.stack)
 
-        def describe(maps: object, xy: NDArray[np.int32]) -> NDArray[np.float32]:
-            desc = descriptors_at(maps, xy[:, 0], xy[:, 1])  # type: ignore[arg-type]
-            normalized = improved and p.descriptor_normalization != 'none'
-            return normalize(desc) if normalized else desc
+        def describe(sums: FineImage, xy: NDArray[np.int32]) -> NDArray[np.float32]:
+            desc = fine_descriptors(sums, xy[:, 0].astype(np.int64), xy[:, 1].astype(np.int64),
+                                    normalization)
+            return np.ascontiguousarray(np.moveaxis(desc, -1, 0))
 
-        desc_l = timer.run('descriptor', lambda: describe(maps_l, lxy))
-        desc_r = timer.run('descriptor', lambda: describe(maps_r, rxy))
+        desc_l = timer.run('descriptor', lambda: describe(sums_l, lxy))
+        desc_r = timer.run('descriptor', lambda: describe(sums_r, rxy))
         li, ri, cost = timer.run('matching', lambda: match_points(
             lxy, desc_l, rxy, desc_r, min_disparity_px=d_min, max_disparity_px=d_max,
             tolerance_rows=p.epipolar_tolerance_rows, height=height, width=width))
@@ -262,6 +413,8 @@ class StereoPipeline:
 
 _Initial = tuple[NDArray[np.float32], NDArray[np.float32], NDArray[np.float32],
                  NDArray[np.float32], 'NDArray[np.float32] | None']
+#: One image after steps 1 and 2a: its channels, smoothed mean and Sobel derivatives.
+_Prepared = tuple[Channels, NDArray[np.uint8], Gradients]
 
 
 def _matches(left_xy: NDArray[np.float32], disparity: NDArray[np.float32],
@@ -283,4 +436,5 @@ def compute_depth(left: NDArray[np.generic], right: NDArray[np.generic],
                   calibration: Calibration,
                   params: PipelineParams | None = None) -> PipelineResult:
     """Run the pipeline once on a rectified pair (see :meth:`StereoPipeline.process`)."""
-    return StereoPipeline(params).process(left, right, calibration)
+    with StereoPipeline(params) as pipeline:
+        return pipeline.process(left, right, calibration)

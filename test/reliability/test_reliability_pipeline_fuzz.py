@@ -26,6 +26,8 @@ from farm_stereo_depth.pipeline import (
     compute_depth,
     parameter_specs,
 )
+from farm_stereo_depth.pipeline.calibration import MAX_BASELINE_M, MAX_PIXELS
+from farm_stereo_depth.pipeline.triangulation import depth_from_disparity
 from farm_stereo_depth.ros.stereo_feed import flat_scene
 
 SCENE = flat_scene(96, 72, disparity_px=6, fx_px=100.0, seed=3)
@@ -131,9 +133,11 @@ def test_fuzzed_calibrations_are_refused_or_valid(values):
     try:
         calibration = Calibration(**fields)
     except CalibrationError as exc:
-        # Focal lengths and the baseline must be positive, the principal point not negative.
+        # Focal lengths and the baseline must be positive, the principal point not negative,
+        # and none beyond any real camera.
         bad = [k for k, v in values.items() if not math.isfinite(v) or v < 0 or (
-            k in ('fx_px', 'fy_px', 'baseline_m') and v <= 0)]
+            k in ('fx_px', 'fy_px', 'baseline_m') and v <= 0) or (
+            v > (MAX_BASELINE_M if k == 'baseline_m' else MAX_PIXELS))]
         assert bad, f'refused a valid calibration: {exc}'
         assert any(k in str(exc) for k in bad), str(exc)
         return
@@ -148,16 +152,19 @@ def test_fuzzed_calibrations_are_refused_or_valid(values):
     assert not np.any(np.isinf(depth_m)) and not np.any(depth_m[np.isfinite(depth_m)] <= 0)
 
 
-@pytest.mark.skip(reason='pipeline bug: a finite calibration whose fx * baseline overflows '
-                         'float32 (fx_px=1e308) is accepted and gives depths of +inf, not NaN '
-                         'or a CalibrationError')
-def test_extreme_focal_length_gives_no_infinite_depth():
-    """Minimal reproduction for the lead: compute_depth with fx_px=1e308 on a textured pair."""
-    calibration = Calibration(fx_px=1e308, fy_px=1e308, cx_px=SCENE.cx_px, cy_px=SCENE.cy_px,
-                              baseline_m=SCENE.baseline_m)
+def test_extreme_focal_length_is_refused_and_never_gives_infinite_depth():
+    """fx_px=1e308 is finite but no camera's: refused; and no depth overflows to +inf."""
+    with pytest.raises(CalibrationError, match='fx_px must be at most'):
+        Calibration(fx_px=1e308, fy_px=1e308, cx_px=SCENE.cx_px, cy_px=SCENE.cy_px,
+                    baseline_m=SCENE.baseline_m)
+    # The largest calibration accepted still gives finite depths or NaN, never +inf.
+    calibration = Calibration(fx_px=1e6, fy_px=1e6, cx_px=SCENE.cx_px, cy_px=SCENE.cy_px,
+                              baseline_m=1e3)
     result = compute_depth(SCENE.left_rgb, SCENE.right_rgb, calibration, FAST)
     assert not np.any(np.isinf(result.matches.depth_m))
     assert not np.any(np.isinf(result.depth_m))
+    tiny = depth_from_disparity(np.array([1e-38, 1e-30, 2.0], np.float32), calibration)
+    assert np.isnan(tiny[0]) and np.isnan(tiny[1]) and tiny[2] == pytest.approx(5e8)
 
 
 def _wrong_values(spec):

@@ -1,0 +1,60 @@
+"""Two independent steps side by side: one in the calling thread, one on a worker thread.
+
+Most of the per-image work of a pair (the five channels, smoothing, Canny, the matcher's
+precomputation) does not depend on the other image, and it is made of OpenCV calls and large
+numpy operations, which release the GIL. With a second thread the left and right images are
+prepared at the same time: on this project's 2-core VM, with the other core idle, the preparation
+of a pair took ~9 ms instead of ~16 ms (OpenCV's own threading, which only splits single calls,
+brought 16 ms to ~14 ms). When the other core is busy the two threads share one core and the
+gain is gone, but nothing is lost either.
+
+The worker thread is made on first use and ended by :meth:`SideBySide.close` (or when the
+object is garbage-collected: the executor's thread then sees its owner gone and exits).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
+from typing import TypeVar
+
+__all__ = ['SideBySide']
+
+A = TypeVar('A')
+B = TypeVar('B')
+
+
+class SideBySide:
+    """Run pairs of independent callables at once, on ``threads`` threads (1 or 2).
+
+    Not thread-safe itself: one caller at a time (a pipeline processes one frame at a time).
+    """
+
+    def __init__(self, threads: int) -> None:
+        self.threads = max(1, min(2, int(threads)))
+        self._executor: ThreadPoolExecutor | None = None
+
+    def both(self, first: Callable[[], A], second: Callable[[], B]) -> tuple[A, B]:
+        """Return ``(first(), second())``; ``second`` runs on the worker thread if there is one.
+
+        Both have finished when this returns, also when one raised (the first exception is
+        re-raised), so neither can still be using shared buffers.
+        """
+        if self.threads < 2:
+            return first(), second()
+        if self._executor is None:
+            self._executor = ThreadPoolExecutor(max_workers=1,
+                                                thread_name_prefix='stereo-pipeline')
+        future = self._executor.submit(second)
+        try:
+            a = first()
+        except BaseException:
+            future.exception()  # wait for the other one, then let the first error through
+            raise
+        return a, future.result()
+
+    def close(self) -> None:
+        """End the worker thread (waits for a running step); the object stays usable."""
+        if self._executor is not None:
+            self._executor.shutdown(wait=True)
+            self._executor = None
