@@ -80,7 +80,7 @@ def run_benchmark(pairs: Sequence[BenchPair], methods: Sequence[str], *, repeats
     if repeats < 1:
         msg = f'repeats must be at least 1, got {repeats}'
         raise BenchmarkError(msg)
-    pipelines = {m: StereoPipeline(PipelineParams(method=m), threads=threads) for m in methods}
+    pipelines = {m: StereoPipeline(PipelineParams.for_method(m), threads=threads) for m in methods}
     timings: dict[str, list[dict[str, float]]] = {m: [] for m in methods}
     accuracy = {m: Accuracy(0, 0, 0, 0, 0) for m in methods}
     try:

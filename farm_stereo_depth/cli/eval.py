@@ -92,7 +92,7 @@ def run(args: argparse.Namespace) -> int:
         return 2
     try:
         overrides = _overrides(args.overrides)
-        params = {m: PipelineParams.from_mapping({**overrides, 'method': m})
+        params = {m: PipelineParams.for_method(m).with_changes(**overrides)
                   for m in args.methods}
     except (ValueError, ParameterError) as error:
         print(f'farm-stereo eval: error: {error}', file=sys.stderr)

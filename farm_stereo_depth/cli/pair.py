@@ -50,9 +50,9 @@ def pipeline_params_from_args(args: argparse.Namespace) -> Any:
     from farm_stereo_depth.params_file import load_pipeline_params
     from farm_stereo_depth.pipeline import PipelineParams
 
-    params = PipelineParams()
+    params = PipelineParams.for_method(args.method) if args.method else PipelineParams()
     if args.params:
-        params, ignored = load_pipeline_params(args.params)
+        params, ignored = load_pipeline_params(args.params, base=params)
         if ignored:
             print(f'note: {args.params}: not pipeline parameters, not used here: '
                   f'{", ".join(ignored)}', file=sys.stderr)

@@ -177,7 +177,7 @@ def evaluate(scenes: Sequence[SuiteScene], methods: Sequence[str] = METHODS, *,
     chosen = dict(params or {})
     pipelines = {}
     for method in methods:
-        p = chosen.get(method, PipelineParams()).with_changes(method=method)
+        p = chosen.get(method, PipelineParams.for_method(method)).with_changes(method=method)
         pipelines[method] = p
     start = time.perf_counter()
     render_s = 0.0

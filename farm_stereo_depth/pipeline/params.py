@@ -14,8 +14,10 @@ from typing import Any
 
 from .errors import ParameterError
 
-__all__ = ['METHODS', 'ParamSpec', 'PipelineParams', 'parameter_specs']
+__all__ = ['METHODS', 'PAPER_FEATURE_COUNT', 'ParamSpec', 'PipelineParams', 'parameter_specs']
 
+#: Feature points the paper gets on a 640x480 road image (3995 in its Table 1).
+PAPER_FEATURE_COUNT = 4000
 #: Matching methods, selectable by name.
 METHODS = ('improved', 'paper', 'sift', 'sgbm')
 DESCRIPTOR_NORMALIZATIONS = ('none', 'zero_mean', 'zero_mean_unit')
@@ -127,10 +129,10 @@ class PipelineParams:
     # Step 8: dense map.
     dense_map: bool = _param(True, 'interpolate the sparse depths into a dense depth image')
     dense_max_distance_px: float = _param(
-        32.0, 'dense map: pixels farther than this from every match are unknown (NaN), px',
+        40.0, 'dense map: pixels farther than this from every match are unknown (NaN), px',
         low=1.0, high=1000.0)
     dense_max_edge_px: float = _param(
-        96.0, 'dense map: triangles with a longer edge are not interpolated (they bridge gaps '
+        128.0, 'dense map: triangles with a longer edge are not interpolated (they bridge gaps '
         'where the surface may not be planar), px', low=1.0, high=10000.0)
     dense_downscale: int = _param(4, 'dense map: interpolate on a grid this many times coarser, '
                                   'then resize', low=1, high=8)
@@ -154,6 +156,17 @@ class PipelineParams:
             msg = (f'min_depth_m ({self.min_depth_m}) must be below max_depth_m '
                    f'({self.max_depth_m})')
             raise ParameterError(msg)
+
+    @classmethod
+    def for_method(cls, method: str) -> PipelineParams:
+        """Defaults for ``method``: the paper's 4000 Canny points for every method but improved.
+
+        ``improved`` wants 6000 points for the density of its dense map; ``paper`` is run as
+        printed, and ``sift`` and ``sgbm`` report the uniformity of the paper's feature points.
+        """
+        if method == 'improved':
+            return cls(method=method)
+        return cls(method=method, target_feature_count=PAPER_FEATURE_COUNT)
 
     def with_changes(self, **changes: Any) -> PipelineParams:
         """Return a copy with ``changes`` applied and validated."""
