@@ -159,9 +159,9 @@
     # interpolate the sparse depths into a dense depth image
     dense_map: true
     # dense map: pixels farther than this from every match are unknown (NaN), px [1 .. 1000]
-    dense_max_distance_px: 40.0
+    dense_max_distance_px: 48.0
     # dense map: triangles with a longer edge are not interpolated (they bridge gaps where the
     # surface may not be planar), px [1 .. 10000]
-    dense_max_edge_px: 128.0
+    dense_max_edge_px: 160.0
     # dense map: interpolate on a grid this many times coarser, then resize [1 .. 8]
     dense_downscale: 4

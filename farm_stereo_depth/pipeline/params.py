@@ -129,10 +129,10 @@ class PipelineParams:
     # Step 8: dense map.
     dense_map: bool = _param(True, 'interpolate the sparse depths into a dense depth image')
     dense_max_distance_px: float = _param(
-        40.0, 'dense map: pixels farther than this from every match are unknown (NaN), px',
+        48.0, 'dense map: pixels farther than this from every match are unknown (NaN), px',
         low=1.0, high=1000.0)
     dense_max_edge_px: float = _param(
-        128.0, 'dense map: triangles with a longer edge are not interpolated (they bridge gaps '
+        160.0, 'dense map: triangles with a longer edge are not interpolated (they bridge gaps '
         'where the surface may not be planar), px', low=1.0, high=10000.0)
     dense_downscale: int = _param(4, 'dense map: interpolate on a grid this many times coarser, '
                                   'then resize', low=1, high=8)
