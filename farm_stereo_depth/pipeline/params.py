@@ -10,11 +10,12 @@ from __future__ import annotations
 from collections.abc import Mapping
 from dataclasses import dataclass, field, fields, replace
 import math
-from typing import Any
+from typing import Any, Protocol
 
 from .errors import ParameterError
 
-__all__ = ['METHODS', 'PAPER_FEATURE_COUNT', 'ParamSpec', 'PipelineParams', 'parameter_specs']
+__all__ = ['METHODS', 'PAPER_FEATURE_COUNT', 'ParamSpec', 'PipelineParams', 'check_value',
+           'parameter_specs']
 
 #: Feature points the paper gets on a 640x480 road image (3995 in its Table 1).
 PAPER_FEATURE_COUNT = 4000
@@ -139,7 +140,7 @@ class PipelineParams:
 
     def __post_init__(self) -> None:
         for spec in parameter_specs():
-            _check(spec, getattr(self, spec.name))
+            check_value(spec, getattr(self, spec.name))
         if self.canny_auto is False and self.canny_high_threshold <= 0:
             raise ParameterError('canny_high_threshold must be positive')
         if self.gaussian_kernel_px % 2 != 1:
@@ -206,7 +207,33 @@ class PipelineParams:
         return low, high
 
 
-def _check(spec: ParamSpec, value: Any) -> None:
+class _Range(Protocol):
+    """What :func:`check_value` needs of a parameter's description."""
+
+    @property
+    def name(self) -> str: ...
+    @property
+    def type(self) -> type: ...
+    @property
+    def low(self) -> float | None: ...
+    @property
+    def high(self) -> float | None: ...
+    @property
+    def choices(self) -> tuple[str, ...] | None: ...
+
+
+def check_value(spec: _Range, value: Any) -> None:
+    """Check ``value`` against the type, choices and range of ``spec``.
+
+    Shared by the pipeline's and the node's parameters. ``int`` is accepted for ``float``; bool
+    is never taken for a number.
+
+    Raises
+    ------
+    ParameterError
+        Naming the parameter, what it must be and what it got.
+
+    """
     expected = spec.type
     if expected is bool:
         ok = isinstance(value, bool)

@@ -16,10 +16,11 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass, field, fields, replace
-import math
 import sys
 import textwrap
 from typing import Any, NamedTuple
+
+from ..pipeline.params import check_value
 
 __all__ = [
     'CALIBRATION_SOURCES',
@@ -141,7 +142,7 @@ class NodeConfig:
 
     def __post_init__(self) -> None:
         for spec in node_param_specs():
-            _check(spec, getattr(self, spec.name))
+            check_value(spec, getattr(self, spec.name))
 
     def with_changes(self, **changes: Any) -> NodeConfig:
         """Return a validated copy with ``changes`` applied (unknown names refused)."""
@@ -164,32 +165,6 @@ class NodeConfig:
     def tolerance_ns(self) -> int:
         """``approximate_sync_tolerance_seconds`` in ns."""
         return int(round(self.approximate_sync_tolerance_seconds * 1e9))
-
-
-def _check(spec: NodeParamSpec, value: Any) -> None:
-    expected = spec.type
-    if expected is float:
-        ok = isinstance(value, (int, float)) and not isinstance(value, bool)
-    elif expected is int:
-        ok = isinstance(value, int) and not isinstance(value, bool)
-    else:
-        ok = isinstance(value, expected)
-    if not ok:
-        msg = (f'parameter {spec.name} must be of type {expected.__name__}, '
-               f'got {type(value).__name__} ({value!r})')
-        raise ValueError(msg)
-    if expected is float and not math.isfinite(value):
-        msg = f'parameter {spec.name} must be finite, got {value}'
-        raise ValueError(msg)
-    if spec.choices is not None and value not in spec.choices:
-        msg = f'parameter {spec.name} must be one of {", ".join(spec.choices)}, got {value!r}'
-        raise ValueError(msg)
-    if spec.low is not None and value < spec.low:
-        msg = f'parameter {spec.name} must be >= {spec.low}, got {value}'
-        raise ValueError(msg)
-    if spec.high is not None and value > spec.high:
-        msg = f'parameter {spec.name} must be <= {spec.high}, got {value}'
-        raise ValueError(msg)
 
 
 _TYPES = {'str': str, 'bool': bool, 'int': int, 'float': float}
