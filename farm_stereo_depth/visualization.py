@@ -46,11 +46,12 @@ def colorize_depth(depth_m: NDArray[np.float32], *, min_m: float | None = None,
     height, width = depth_m.shape
     bar_h = 36
     bar = np.full((bar_h, width, 3), 255, np.uint8)
-    ramp = np.linspace(255, 0, width - 80).astype(np.uint8)[None, :].repeat(12, axis=0)
-    bar[4:16, 40:width - 40] = cv2.cvtColor(cv2.applyColorMap(ramp, cv2.COLORMAP_TURBO),
-                                            cv2.COLOR_BGR2RGB)
+    margin = min(40, width // 8)  # narrow images keep a scale too
+    ramp = np.linspace(255, 0, width - 2 * margin).astype(np.uint8)[None, :].repeat(12, axis=0)
+    bar[4:16, margin:width - margin] = cv2.cvtColor(cv2.applyColorMap(ramp, cv2.COLORMAP_TURBO),
+                                                    cv2.COLOR_BGR2RGB)
     for share in np.linspace(0.0, 1.0, 5):
-        x = int(40 + share * (width - 81))
+        x = int(margin + share * (width - 2 * margin - 1))
         label = f'{min_m + share * (max_m - min_m):.1f} m'
         cv2.putText(bar, label, (max(0, x - 20), 31), _FONT, 0.4, (0, 0, 0), 1, cv2.LINE_AA)
     return np.vstack([colour, bar])
@@ -69,10 +70,15 @@ def draw_matches(left: NDArray[np.uint8], right: NDArray[np.uint8], matches: Mat
     share = np.clip((matches.depth_m - low) / max(high - low, 1e-6), 0, 1)
     lut = cv2.applyColorMap(np.arange(256, dtype=np.uint8)[:, None], cv2.COLORMAP_TURBO)[:, 0]
     colours = lut[(255 * (1 - np.nan_to_num(share))).astype(np.uint8)][:, ::-1]
-    for (xl, yl), (xr, yr), c in zip(matches.left_xy, matches.right_xy, colours, strict=True):
-        colour = tuple(int(v) for v in c)
-        cv2.circle(canvas, (int(round(xl)), int(round(yl))), 1, colour, -1)
-        cv2.circle(canvas, (int(round(xr)) + width, int(round(yr))), 1, colour, -1)
+    # Every match as a 3x3 dot (vectorized: a node draws this for each pair it publishes).
+    height = canvas.shape[0]
+    for dy in (-1, 0, 1):
+        for dx in (-1, 0, 1):
+            yl = np.clip(np.rint(matches.left_xy[:, 1]).astype(np.int64) + dy, 0, height - 1)
+            xl = np.clip(np.rint(matches.left_xy[:, 0]).astype(np.int64) + dx, 0, width - 1)
+            xr = np.clip(np.rint(matches.right_xy[:, 0]).astype(np.int64) + dx, 0, width - 1)
+            canvas[yl, xl] = colours
+            canvas[yl, xr + width] = colours
     rng = np.random.default_rng(seed)
     sample = rng.choice(matches.count, size=min(max_lines, matches.count), replace=False)
     for i in sample:

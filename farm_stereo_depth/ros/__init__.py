@@ -16,8 +16,6 @@ point_cloud
     The PointCloud2 of the kept matches, and reading a PointCloud2 back.
 outputs
     Depth, points and disparity messages of one pipeline result.
-match_image
-    The pair with its matches drawn, for rqt_image_view.
 sync
     Exact and approximate stamp pairing of left and right images (pure Python).
 handover

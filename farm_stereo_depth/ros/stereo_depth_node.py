@@ -66,6 +66,7 @@ from ..pipeline import (
     parameter_specs,
 )
 from ..rectify import CameraModel, RectifyError, StereoRectifier, rectify_enabled
+from ..visualization import draw_matches
 from .calibration_hold import CalibrationHold
 from .calibration_source import CalibrationResolver, ResolvedCalibration
 from .diagnostics import to_diagnostic_array
@@ -73,7 +74,6 @@ from .errors import CameraInfoError, ConfigurationError, ImageConversionError
 from .handover import Handover
 from .health import HealthLimits, NodeStats, assess, summary_of
 from .image_codec import array_to_image_msg, compressed_msg_to_rgb8, copy_header, to_rgb8
-from .match_image import draw_matches
 from .node_params import NodeConfig, descriptor, node_param_specs
 from .outputs import build_outputs
 from .sync import LEFT, RIGHT, StereoSync
@@ -543,9 +543,7 @@ class StereoDepthNode(Node):
         self._stats.processed(summary_of(result), result.timings_ms, latency_ms, stamp_age_s)
         if config.matches_image == 'always' or (
                 config.matches_image == 'auto' and self._matches_pub.get_subscription_count()):
-            m = result.matches
-            picture = draw_matches(job.left_rgb, job.right_rgb, m.left_xy, m.right_xy,
-                                   m.confidence)
+            picture = draw_matches(job.left_rgb, job.right_rgb, result.matches)
             self._matches_pub.publish(array_to_image_msg(picture, 'rgb8', job.header))
 
     # Shutdown -----------------------------------------------------------------------------
