@@ -2,12 +2,14 @@
 
 A ROS 2 parameters file (``node_name: ros__parameters: {...}`` or ``/**: ros__parameters:``) is
 what ``--ros-args --params-file`` takes, so one file can tune both the node and the offline tools.
-Keys that are not pipeline parameters (the node's own, such as ``queue_size``) are returned so
-that the caller can say they were not used.
+Keys that are the node's own (``queue_size``, ``use_sim_time``, ...) are returned so that the
+caller can say they were not used; a key that is neither the pipeline's nor the node's is an
+error, so that a typo is never silently dropped.
 """
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
@@ -18,43 +20,68 @@ from farm_stereo_depth.pipeline import ParameterError, PipelineParams, parameter
 __all__ = ['load_pipeline_params']
 
 
-def _flatten_ros(document: dict[str, Any]) -> dict[str, Any] | None:
-    """Return the ``ros__parameters`` of the first node of a ROS 2 parameters file, if any."""
-    for value in document.values():
-        if isinstance(value, dict) and 'ros__parameters' in value:
-            params = value['ros__parameters']
-            return dict(params) if isinstance(params, dict) else {}
-    return None
+def _ros_parameters(path: str | Path, document: Mapping[str, Any]) -> dict[str, Any] | None:
+    """Return the ``ros__parameters`` of a ROS 2 parameters file, None for a flat mapping."""
+    nodes = {k: v for k, v in document.items()
+             if isinstance(v, Mapping) and 'ros__parameters' in v}
+    if not nodes:
+        return None
+    if len(nodes) == 1:
+        chosen = next(iter(nodes.values()))['ros__parameters']
+    else:
+        names = [n for n in ('stereo_depth_node', '/stereo_depth_node', '/**') if n in nodes]
+        if not names:
+            msg = (f'parameters file {path} has several nodes ({", ".join(nodes)}); expected '
+                   f'one, or one named stereo_depth_node')
+            raise ParameterError(msg)
+        chosen = nodes[names[0]]['ros__parameters']
+    return dict(chosen) if isinstance(chosen, Mapping) else {}
 
 
 def load_pipeline_params(path: str | Path,
                          base: PipelineParams | None = None) -> tuple[PipelineParams, list[str]]:
-    """Read pipeline parameters from ``path``; return them and the keys that were not used.
+    """Read pipeline parameters from ``path`` over ``base``; return them and the unused keys.
+
+    The unused keys are the node's own parameters in a ROS 2 parameters file.
 
     Raises
     ------
     ParameterError
-        The file cannot be read or parsed, or a pipeline parameter has a bad value.
+        The file cannot be read or parsed, is not a mapping, names a parameter that neither the
+        pipeline nor the node has, or a pipeline parameter has a bad value.
 
     """
     try:
-        text = Path(path).read_text(encoding='utf-8')
-        document = yaml.safe_load(text)
-    except (OSError, yaml.YAMLError) as error:
-        msg = f'cannot read parameters file {path}: {error}'
-        raise ParameterError(msg) from error
+        document = yaml.safe_load(Path(path).read_text(encoding='utf-8'))
+    except OSError as error:
+        msg = f'cannot read parameters file {path}: {error.strerror or error}'
+        raise ParameterError(msg) from None
+    except yaml.YAMLError as error:
+        text = ' '.join(str(error).split())
+        msg = f'parameters file {path} is not valid YAML: {text}'
+        raise ParameterError(msg) from None
     if document is None:
         document = {}
-    if not isinstance(document, dict):
+    if not isinstance(document, Mapping):
         msg = f'parameters file {path} must hold a mapping, got {type(document).__name__}'
         raise ParameterError(msg)
-    values = _flatten_ros(document)
-    if values is None:
-        values = document
-    names = {spec.name for spec in parameter_specs()}
-    ignored = sorted(k for k in values if k not in names)
-    pipeline_values = {k: v for k, v in values.items() if k in names}
     specs = {spec.name: spec for spec in parameter_specs()}
+    ros = _ros_parameters(path, document)
+    if ros is not None:
+        from farm_stereo_depth.ros.node_params import node_param_specs
+
+        node_names = {spec.name for spec in node_param_specs()} | {'use_sim_time'}
+        values = ros
+    else:
+        node_names = set()
+        values = dict(document)
+    unused = sorted(k for k in values if k in node_names and k not in specs)
+    unknown = sorted(k for k in values if k not in specs and k not in node_names)
+    if unknown:
+        msg = (f'parameters file {path}: unknown parameter(s) {", ".join(unknown)}; expected '
+               f'pipeline parameters such as {", ".join(sorted(specs)[:4])} ...')
+        raise ParameterError(msg)
+    pipeline_values = {k: v for k, v in values.items() if k in specs}
     for key, value in list(pipeline_values.items()):
         # YAML writes 1.0 as 1 when a person types it so: accept integers for float parameters.
         if specs[key].type is float and isinstance(value, int) and not isinstance(value, bool):
@@ -62,6 +89,6 @@ def load_pipeline_params(path: str | Path,
     try:
         params = (base or PipelineParams()).with_changes(**pipeline_values)
     except ParameterError as error:
-        msg = f'{path}: {error}'
-        raise ParameterError(msg) from error
-    return params, ignored
+        msg = f'parameters file {path}: {error}'
+        raise ParameterError(msg) from None
+    return params, unused

@@ -14,7 +14,6 @@ which the pipeline's parameters are taken and the node's own ones left aside.
 
 from __future__ import annotations
 
-from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -156,25 +155,12 @@ def resolve_input_topics(reader: BagReader, *, namespace: str = '',
         depth_gt=gt[0] if gt else None, depth_gt_type=gt[1] if gt else None)
 
 
-def _ros_parameters(doc: Mapping[str, Any]) -> Mapping[str, Any] | None:
-    """Return the ``ros__parameters`` of a ROS 2 parameters file, None for a flat mapping."""
-    nodes = {k: v for k, v in doc.items()
-             if isinstance(v, Mapping) and 'ros__parameters' in v}
-    if not nodes:
-        return None
-    if len(nodes) == 1:
-        return dict(next(iter(nodes.values()))['ros__parameters'])
-    for name in ('stereo_depth_node', '/stereo_depth_node', '/**'):
-        if name in nodes:
-            return dict(nodes[name]['ros__parameters'])
-    msg = (f'parameters file has several nodes ({", ".join(nodes)}); expected one, or one named '
-           f'stereo_depth_node')
-    raise BagError(msg)
-
-
 def load_pipeline_params(path: str | Path | None = None, *,
-                         method: str | None = None) -> Any:
+                         method: str | None = None) -> tuple[Any, list[str]]:
     """Read pipeline parameters from a YAML file, then apply ``method``.
+
+    The file is read by :func:`farm_stereo_depth.params_file.load_pipeline_params`, the one
+    loader of the command line; its errors become :class:`BagError` here.
 
     Parameters
     ----------
@@ -185,7 +171,8 @@ def load_pipeline_params(path: str | Path | None = None, *,
 
     Returns
     -------
-    PipelineParams
+    PipelineParams, list of str
+        The parameters, and the node parameters of the file that the pipeline does not use.
 
     Raises
     ------
@@ -194,46 +181,16 @@ def load_pipeline_params(path: str | Path | None = None, *,
         refused by the pipeline.
 
     """
-    import yaml
+    from ..params_file import load_pipeline_params as load
+    from ..pipeline import ParameterError, PipelineParams
 
-    from ..pipeline import ParameterError, PipelineParams, parameter_specs
-
-    values: dict[str, Any] = {}
-    if path is not None:
-        try:
-            doc = yaml.safe_load(Path(path).read_text(encoding='utf-8'))
-        except OSError as exc:
-            msg = f'cannot read parameters file {path}: {exc.strerror}'
-            raise BagError(msg) from None
-        except yaml.YAMLError as exc:
-            text = ' '.join(str(exc).split())
-            msg = f'parameters file {path} is not valid YAML: {text}'
-            raise BagError(msg) from None
-        if doc is None:
-            doc = {}
-        if not isinstance(doc, Mapping):
-            msg = f'parameters file {path} must hold a mapping, got {type(doc).__name__}'
-            raise BagError(msg)
-        ros = _ros_parameters(doc)
-        pipeline_names = {spec.name for spec in parameter_specs()}
-        if ros is not None:
-            from ..ros.node_params import node_param_specs
-
-            node_names = {spec.name for spec in node_param_specs()} | {'use_sim_time'}
-            unknown = sorted(k for k in ros if k not in pipeline_names and k not in node_names)
-            values = {k: v for k, v in ros.items() if k in pipeline_names}
-        else:
-            unknown = sorted(k for k in doc if k not in pipeline_names)
-            values = dict(doc)
-        if unknown:
-            msg = (f'parameters file {path}: unknown parameter(s) {", ".join(unknown)}; expected '
-                   f'pipeline parameters such as {", ".join(sorted(pipeline_names)[:4])} ...')
-            raise BagError(msg)
-    if method is not None:
-        values['method'] = method
+    unused: list[str] = []
     try:
-        return PipelineParams.from_mapping(values)
+        params = PipelineParams.for_method(method) if method is not None else PipelineParams()
+        if path is not None:
+            params, unused = load(path, base=params)
+        if method is not None:
+            params = params.with_changes(method=method)
+        return params, unused
     except ParameterError as exc:
-        where = f'parameters file {path}: ' if path is not None else ''
-        msg = f'{where}{exc}'
-        raise BagError(msg) from None
+        raise BagError(str(exc)) from None

@@ -237,7 +237,10 @@ def _process(args: argparse.Namespace) -> int:
     from ..bag.inputs import load_pipeline_params
     from ..bag.process import ProcessOptions, process_bag
 
-    params = load_pipeline_params(args.params, method=args.method)
+    params, unused = load_pipeline_params(args.params, method=args.method)
+    if unused:
+        print(f'note: {args.params}: node parameters, not used by the pipeline: '
+              f'{", ".join(unused)}', file=sys.stderr)
     options = ProcessOptions(
         params=params, workers=args.workers, sync_tolerance_s=args.sync_tolerance,
         namespace=args.namespace,

@@ -107,3 +107,16 @@ def test_bad_input_fails_with_one_clear_line_and_writes_nothing(tmp_path, case, 
     lines = [line for line in done.stderr.splitlines() if line.strip()]
     assert len(lines) == 1 and expected in lines[0]
     assert not out.exists()
+
+
+def test_a_params_file_with_an_unknown_key_is_refused(tmp_path):
+    left, right = _pair(tmp_path)
+    params = tmp_path / 'params.yaml'
+    params.write_text('/**:\n  ros__parameters:\n    energy_radius: 5.0\n')  # a typo
+    out = tmp_path / 'out'
+    done = _run('pair', str(left), str(right), *CAL_ARGS, '--params', str(params), '--out',
+                str(out))
+    assert done.returncode != 0
+    lines = [line for line in done.stderr.splitlines() if line.strip()]
+    assert len(lines) == 1 and 'unknown parameter(s) energy_radius' in lines[0]
+    assert not out.exists()
