@@ -26,7 +26,9 @@
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
   <!-- Not in rosdep: installed with pip (see setup.py install_requires and the README):
-       rosbags (bag reading, writing and replay), mcap (MCAP container checks). -->
+       rosbags (bag reading, writing and replay), mcap (MCAP container checks), numba (the
+       pipeline's compiled kernels; Ubuntu's python3-numba works too, and without numba the
+       pipeline runs on numpy alone, about twice as slow). -->
 
   <test_depend>python3-pytest</test_depend>
   <test_depend>python3-hypothesis</test_depend>

@@ -21,6 +21,7 @@ setup(
         'numpy>=1.24',
         'opencv-python-headless>=4.8',
         'scipy>=1.10',
+        'numba>=0.58',
         'PyYAML>=6',
         'matplotlib>=3.6',
         'rosbags>=0.10',
@@ -29,7 +30,7 @@ setup(
     extras_require={
         'test': ['pytest>=7', 'hypothesis>=6', 'ruff>=0.4', 'mypy>=1.8'],
     },
-    zip_safe=True,
+    zip_safe=False,  # numba caches compiled kernels beside the modules
     maintainer='farm_stereo_depth maintainers',
     maintainer_email='maintainers@farm-stereo-depth.org',
     description='Stereo depth for farm-road navigation (improved SIFT of Yao et al.) as a ROS 2 node.',

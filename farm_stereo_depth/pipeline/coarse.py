@@ -38,18 +38,20 @@ version's defaults), and it saves the float image.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import cv2
 import numpy as np
 from numpy.lib.stride_tricks import as_strided
 from numpy.typing import NDArray
 
+from . import kernels
 from .descriptor import BOXES, PAD_PX
+from .kernels.match import inverse_norms
 from .workspace import Workspace
 
 __all__ = ['CoarseImage', 'ForwardSearch', 'backward_best', 'coarse_image',
-           'forward_search']
+           'forward_search', 'with_norms']
 
 #: Centred squared norm below which a neighbourhood counts as flat (no direction: score 0).
 _FLAT_NORM_SQ = 1e-6
@@ -70,6 +72,9 @@ class CoarseImage:
         Zero values before and after the maps.
     offsets : ndarray of int64, shape (8,)
         Where box v(k+1) of pixel (x, y) is: ``maps[guard + y * W + x + offsets[k]]``.
+    inv_norm : ndarray of float32, shape (guard + H * W + guard,), or None
+        ``1 / |v - mean v|`` of every pixel's descriptor v at ``guard + y * W + x`` (0 where
+        flat), for the compiled matcher (:mod:`.kernels.match`); None when it is not in use.
 
     """
 
@@ -78,6 +83,7 @@ class CoarseImage:
     height: int
     guard: int
     offsets: NDArray[np.int64]
+    inv_norm: NDArray[np.float32] | None = None
 
     def vectors_at(self, xs: NDArray[np.int64], ys: NDArray[np.int64]) -> NDArray[np.float32]:
         """Coarse descriptors (N, 8) at pixels with a full neighbourhood."""
@@ -110,33 +116,48 @@ class CoarseImage:
 
 
 def coarse_image(mean_u8: NDArray[np.uint8], *, guard: int, workspace: Workspace,
-                 name: str) -> CoarseImage:
+                 name: str, norms: bool = True) -> CoarseImage:
     """Box-mean maps of a mean image (H, W) uint8; ``guard``: the largest disparity searched.
 
     The array lives in ``workspace`` under ``name``: it is valid until the next call with the
-    same name.
+    same name. ``norms=False`` leaves out the inverse norms of the compiled matcher, for
+    :func:`with_norms` to add (on another thread).
     """
     height, width = mean_u8.shape
     size = height * width
     guard = guard + width + 2 * PAD_PX
     maps = workspace.array(f'{name}.coarse_maps', (guard + 3 * size + guard,), np.float32,
                            zero=True)
+    offsets = np.array([_MAP_INDEX[(w, h)] * size + dy * width + dx for dx, dy, w, h in BOXES],
+                       np.int64)
     # Centred on 0: the squared norms below subtract two sums of squares, and smaller values
     # lose less to float32 rounding (10x less error at near-flat pixels than on 0..255). The
     # correlation ignores the shift.
     centred = workspace.array(f'{name}.coarse_input', (height, width), np.float32)
     np.subtract(mean_u8, np.float32(128.0), out=centred, dtype=np.float32)
-    index: dict[tuple[int, int], int] = {}
-    for _, _, w, h in BOXES:
-        if (w, h) not in index:
-            index[(w, h)] = len(index)
-            start = guard + index[(w, h)] * size
-            out = maps[start:start + size].reshape(height, width)
-            cv2.boxFilter(centred, cv2.CV_32F, (w, h), dst=out, anchor=(0, 0), normalize=True,
-                          borderType=cv2.BORDER_REPLICATE)
-    offsets = np.array([index[(w, h)] * size + dy * width + dx for dx, dy, w, h in BOXES],
-                       np.int64)
-    return CoarseImage(maps=maps, width=width, height=height, guard=guard, offsets=offsets)
+    for (w, h), m in _MAP_INDEX.items():
+        start = guard + m * size
+        out = maps[start:start + size].reshape(height, width)
+        cv2.boxFilter(centred, cv2.CV_32F, (w, h), dst=out, anchor=(0, 0), normalize=True,
+                      borderType=cv2.BORDER_REPLICATE)
+    image = CoarseImage(maps=maps, width=width, height=height, guard=guard, offsets=offsets)
+    return with_norms(image, mean_u8, workspace=workspace, name=name) if norms else image
+
+
+def with_norms(image: CoarseImage, mean_u8: NDArray[np.uint8], *, workspace: Workspace,
+               name: str) -> CoarseImage:
+    """``image`` with the inverse norms the compiled matcher needs (as it is without it)."""
+    if not kernels.enabled():
+        return image
+    size = image.width * image.height
+    inv_norm = workspace.array(f'{name}.coarse_inv_norm', (image.guard + size + image.guard,),
+                               np.float32, zero=True)
+    inverse_norms(mean_u8, image.guard, inv_norm)
+    return replace(image, inv_norm=inv_norm)
+
+
+#: Which of the three maps holds the boxes of each size (w, h): 2x2, 3x2, 2x3.
+_MAP_INDEX = {(2, 2): 0, (3, 2): 1, (2, 3): 2}
 
 
 def _costs(image: CoarseImage, xs: NDArray[np.int64], ys: NDArray[np.int64],
@@ -167,9 +188,9 @@ def _lowest_minima(costs: NDArray[np.float32], count: int) -> NDArray[np.int64]:
 
     A column is a local minimum when its cost is not above either neighbour (an end column
     needs only its one neighbour). A row with fewer minima (a short search range at the image
-    border) is filled up with its lowest other columns at least 2 apart from those chosen, so
-    the best still meets a runner-up for the uniqueness check; a row with no such column left
-    gets columns of infinite cost.
+    border, or a single valley) is filled up with its lowest other columns at least 2 apart
+    from those chosen, so the best still meets a runner-up for the uniqueness check; a row with
+    no such column left gets columns of infinite cost.
     """
     n, m = costs.shape
     inf = np.float32(np.inf)
@@ -178,6 +199,7 @@ def _lowest_minima(costs: NDArray[np.float32], count: int) -> NDArray[np.int64]:
     found = np.empty((n, count), np.int64)
     # The lowest local minimum is the row's minimum (its first occurrence, as argmin finds).
     found[:, 0] = np.argmin(costs, axis=1)
+    missing = np.zeros((n, count), bool)
     if count > 1:
         # Local minima: not above the lower neighbour (an end column has one neighbour).
         lower = np.empty_like(costs)
@@ -192,28 +214,28 @@ def _lowest_minima(costs: NDArray[np.float32], count: int) -> NDArray[np.int64]:
         for k in range(1, count):
             minima[rows, found[:, k - 1]] = inf
             found[:, k] = np.argmin(minima, axis=1)
-    short = ~np.isfinite(costs[rows[:, None], found]).all(axis=1)
+            missing[:, k] = ~np.isfinite(minima[rows, found[:, k]])
+    missing |= ~np.isfinite(costs[rows[:, None], found])
+    short = missing.any(axis=1)
     if short.any():
-        found[short] = _fill_up(costs[short], found[short])
+        found[short] = _fill_up(costs[short], found[short], missing[short])
     return found
 
 
-def _fill_up(costs: NDArray[np.float32], found: NDArray[np.int64]) -> NDArray[np.int64]:
-    """Replace infinite-cost finalists by the lowest columns not next to a finalist kept."""
+def _fill_up(costs: NDArray[np.float32], found: NDArray[np.int64],
+             missing: NDArray[np.bool_]) -> NDArray[np.int64]:
+    """Replace the ``missing`` finalists by the lowest columns not next to a finalist kept."""
     found = found.copy()
-    rows = np.arange(costs.shape[0])
     free = costs.copy()
     columns = np.arange(costs.shape[1])[None, :]
     for k in range(found.shape[1]):
-        kept = np.isfinite(costs[rows, found[:, k]])
         near = np.abs(columns - found[:, k:k + 1]) <= 1
-        free[near & kept[:, None]] = np.inf
+        free[near & ~missing[:, k:k + 1]] = np.inf
     for k in range(found.shape[1]):
-        missing = ~np.isfinite(costs[rows, found[:, k]])
         best = np.argmin(free, axis=1)
-        found[missing, k] = best[missing]
+        found[missing[:, k], k] = best[missing[:, k]]
         near = np.abs(columns - best[:, None]) <= 1
-        free[near & missing[:, None]] = np.inf
+        free[near & missing[:, k:k + 1]] = np.inf
     return found
 
 

@@ -35,19 +35,22 @@ ramp roads; sunny, partly cloudy, cloudy and watery weather), and on two slanted
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from numpy.typing import NDArray
 
+from . import kernels
 from .coarse import CoarseImage, backward_best, coarse_image, forward_search
+from .coarse import with_norms as coarse_with_norms
 from .descriptor import PAD_PX
 from .fine import FineImage, fine_costs, fine_descriptors, fine_image
+from .kernels.match import NORMALIZATIONS, match_points_kernel
 from .mean_image import Channels
 from .workspace import Workspace
 
 __all__ = ['FINALISTS', 'DenseMatches', 'MatchImage', 'match_dense', 'match_image',
-           'match_points', 'subpixel_offset']
+           'match_points', 'subpixel_offset', 'with_norms']
 
 #: Local minima of the coarse cost carried into the fine pass.
 FINALISTS = 2
@@ -90,12 +93,24 @@ class DenseMatches:
 
 
 def match_image(channels: Channels, *, max_disparity_px: float, workspace: Workspace,
-                name: str) -> MatchImage:
-    """Precompute the matcher's view of an image; its arrays are ``workspace`` buffers."""
+                name: str, norms: bool = True) -> MatchImage:
+    """Precompute the matcher's view of an image; its arrays are ``workspace`` buffers.
+
+    ``norms=False``: without the compiled matcher's inverse norms, which
+    :func:`with_norms` then adds.
+    """
     guard = int(np.floor(max_disparity_px)) + 1
     return MatchImage(
-        coarse=coarse_image(channels.mean_u8, guard=guard, workspace=workspace, name=name),
+        coarse=coarse_image(channels.mean_u8, guard=guard, workspace=workspace, name=name,
+                            norms=norms),
         sums=fine_image(channels.stack))
+
+
+def with_norms(image: MatchImage, channels: Channels, *, workspace: Workspace,
+               name: str) -> MatchImage:
+    """``image`` (made with ``norms=False`` from ``channels``) with its inverse norms."""
+    return replace(image, coarse=coarse_with_norms(image.coarse, channels.mean_u8,
+                                                   workspace=workspace, name=name))
 
 
 def subpixel_offset(c_minus: NDArray[np.float32], c0: NDArray[np.float32],
@@ -160,6 +175,12 @@ def match_dense(left_xy: NDArray[np.int32], left: MatchImage, right: MatchImage,
         return DenseMatches(np.zeros(0, np.int64), z, z.copy(), z.copy())
     xs = left_xy[searched, 0].astype(np.int64)
     ys = left_xy[searched, 1].astype(np.int64)
+    if kernels.enabled():
+        return _match_compiled(searched, xs, ys, left, right, d_low=d_low, d_high=d_high,
+                               subpixel=subpixel, normalization=normalization,
+                               left_right_tolerance_px=left_right_tolerance_px,
+                               fine_subpixel=fine_subpixel, max_ratio=max_ratio,
+                               max_cost=max_cost)
     src = fine_descriptors(left.sums, xs, ys, normalization)
     search = forward_search(left.coarse, right.coarse, xs, ys, d_low=d_low, d_high=d_high,
                             count=FINALISTS)
@@ -225,6 +246,41 @@ def match_dense(left_xy: NDArray[np.int32], left: MatchImage, right: MatchImage,
     index = np.nonzero(keep)[0]
     return DenseMatches(left_index=searched[index], disparity_px=disparity[index],
                         cost=best_cost[index].astype(np.float32), ratio=ratio[index])
+
+
+def _match_compiled(searched: NDArray[np.int64], xs: NDArray[np.int64], ys: NDArray[np.int64],
+                    left: MatchImage, right: MatchImage, *, d_low: int, d_high: int,
+                    subpixel: bool, normalization: str, left_right_tolerance_px: float | None,
+                    fine_subpixel: bool, max_ratio: float, max_cost: float) -> DenseMatches:
+    """:func:`match_dense` by the compiled kernel (:mod:`.kernels.match`): the same matches."""
+    n = xs.shape[0]
+    keep = np.zeros(n, np.bool_)
+    disparity = np.empty(n, np.float32)
+    cost = np.empty(n, np.float32)
+    ratio = np.empty(n, np.float32)
+    lc, rc = left.coarse, right.coarse
+    if (lc.guard, lc.width) != (rc.guard, rc.width) or not np.array_equal(lc.offsets,
+                                                                        rc.offsets):
+        msg = 'the two images of a pair must have the same size and search range'
+        raise ValueError(msg)
+    if lc.inv_norm is None or rc.inv_norm is None:
+        msg = 'the match images were made without the compiled kernels'
+        raise ValueError(msg)
+    match_points_kernel(
+        xs, ys, lc.maps, rc.maps, lc.inv_norm, rc.inv_norm, lc.offsets, lc.guard, lc.width,
+        _rows(left.sums.stack), _rows(right.sums.stack), d_low, d_high,
+        NORMALIZATIONS[normalization], subpixel, fine_subpixel, float(max_ratio),
+        float(max_cost),
+        -1.0 if left_right_tolerance_px is None else float(left_right_tolerance_px),
+        keep, disparity, cost, ratio)
+    index = np.nonzero(keep)[0]
+    return DenseMatches(left_index=searched[index], disparity_px=disparity[index],
+                        cost=cost[index], ratio=ratio[index])
+
+
+def _rows(stack: NDArray[np.uint8]) -> NDArray[np.uint8]:
+    height, width, channels = stack.shape
+    return np.ascontiguousarray(stack).reshape(height, width * channels)
 
 
 def match_points(left_xy: NDArray[np.int32], left_desc: NDArray[np.float32],
