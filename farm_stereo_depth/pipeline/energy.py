@@ -6,9 +6,16 @@ of pL (the match itself included), ``M_r`` those whose right point lies within `
 together from the left image to the right, and falls when the match disagrees with its
 neighbours. A match is kept when ``P >= P_min``.
 
-Speed: both neighbour searches are k-d trees built without balancing (~0.4 ms instead of ~0.8 ms
-for 4000 points); ``m_c`` is read off the left pairs. ~3.2 ms for the 4158 matches of a farm
-scene at c = 6 px where the first version took ~3.9 ms, with the same values.
+Speed (this project's 2-core VM, c = 6 px, min of 10 runs on 4 frames of the sample farm drive,
+~4600 matches each): the compiled kernel (:mod:`.kernels.energy`, used when the kernels are on)
+bucket-sorts the points into a grid of cells of width c and tests each pair of points of the
+same or neighbouring cells once: ~0.4 ms (~0.35 ms for the first 4000 matches), where the k-d
+trees take ~3.5 ms, with the same values (the same test, d^2 <= c^2 in float64).
+
+The numpy version, the reference and the fallback: both neighbour searches are k-d trees built
+without balancing (~0.4 ms instead of ~0.8 ms for 4000 points); ``m_c`` is read off the left
+pairs. ~3.2 ms for the 4158 matches of a farm scene where the first version took ~3.9 ms, with
+the same values.
 """
 
 from __future__ import annotations
@@ -16,6 +23,9 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial import cKDTree
+
+from . import kernels
+from .kernels.energy import energy_kernel
 
 __all__ = ['energy']
 
@@ -38,6 +48,15 @@ def energy(left_xy: NDArray[np.floating], right_xy: NDArray[np.floating], *,
     n = left_xy.shape[0]
     if n == 0:
         return np.zeros(0, np.float64)
+    if kernels.enabled():
+        return _energy_compiled(left_xy, right_xy, radius_px)
+    return _energy_numpy(left_xy, right_xy, radius_px)
+
+
+def _energy_numpy(left_xy: NDArray[np.floating], right_xy: NDArray[np.floating],
+                  radius_px: float) -> NDArray[np.float64]:
+    """:func:`energy` by k-d trees, the reference; at least one match."""
+    n = left_xy.shape[0]
     right = np.asarray(right_xy, np.float64)
     pairs_left = _pairs(left_xy, radius_px)
     pairs_right = _pairs(right, radius_px)
@@ -49,3 +68,19 @@ def energy(left_xy: NDArray[np.floating], right_xy: NDArray[np.floating], *,
     close = np.einsum('ij,ij->i', offset, offset) <= radius_px * radius_px
     common = _neighbour_counts(pairs_left[close], n)
     return common / ((size_left + size_right) / 2.0)
+
+
+def _energy_compiled(left_xy: NDArray[np.floating], right_xy: NDArray[np.floating],
+                     radius_px: float) -> NDArray[np.float64]:
+    """:func:`energy` by the compiled kernel (:mod:`.kernels.energy`): the same values."""
+    left = np.ascontiguousarray(left_xy, np.float64)
+    right = np.ascontiguousarray(right_xy, np.float64)
+    if left.ndim != 2 or left.shape[1] != 2 or left.shape != right.shape:
+        msg = f'the points must be two (M, 2) arrays, not {left.shape} and {right.shape}'
+        raise ValueError(msg)
+    if not (np.isfinite(left).all() and np.isfinite(right).all()):
+        msg = 'data must be finite, check for nan or inf values'  # as the k-d tree says
+        raise ValueError(msg)
+    out = np.empty(left.shape[0], np.float64)
+    energy_kernel(left, right, float(radius_px), out)
+    return out

@@ -8,16 +8,22 @@ contrast, so the camera gain and offset difference does not bias the result. It 
 at most ``max_step_px`` in all; a match whose window has no horizontal texture, or whose window
 reaches past an image border in either image, is left as it is.
 
-Speed (640x480, ~5000 matches, this project's 2-core VM): only matches whose windows stay
-inside both images are computed (the others keep their disparity anyway), so no index is
-clipped; each window row is one contiguous run of pixels, read for all matches by one fancy
-index of a strided view; and since all pixels of a window share one sub-pixel shift, an
-iteration needs only three sums per match (of the right window, of its square and of its
-product with the gradient), which are mixes of sums over the gathered pixels, so neither the
-interpolated nor the residual window is ever formed. The result is that of the direct
-formulation up to float rounding (~3e-4 px at most), ~3x faster (3400 matches of a farm scene:
-~4.5 ms instead of ~12.7 ms). The images may be the exact channel sums (5 x the mean, uint16):
-the fit ignores a common scale.
+Speed (640x480, this project's 2-core VM). The compiled kernel (:mod:`.kernels.refine`, used
+when the kernels are on) takes ~1.2 ms for the ~4600 matches of a frame of the sample farm drive
+(11x5 window, min of 10 runs on 4 frames; ~1.05 ms for their first 4000), where the numpy
+version takes ~9 ms. Its values equal those of the direct formulation (interpolated, centred
+windows) in float32 on those frames; the numpy version's float32 sums put it up to ~6e-4 px away.
+
+The numpy version, the reference and the fallback: only matches whose windows stay inside both
+images are computed (the others keep their disparity anyway), so no index is clipped; each
+window row is one contiguous run of pixels, read for all matches by one fancy index of a strided
+view; and since all pixels of a window share one sub-pixel shift, an iteration needs only three
+sums per match (of the right window, of its square and of its product with the gradient), which
+are mixes of sums over the gathered pixels, so neither the interpolated nor the residual window
+is ever formed (the kernel does the same per match). The result is that of the direct
+formulation up to float rounding (~3e-4 px at most on a scene), ~3x faster (3400 matches of a
+farm scene: ~4.5 ms instead of ~12.7 ms). The images may be the exact channel sums (5 x the
+mean, uint16): the fit ignores a common scale.
 """
 
 from __future__ import annotations
@@ -26,9 +32,13 @@ import numpy as np
 from numpy.lib.stride_tricks import as_strided
 from numpy.typing import NDArray
 
+from . import kernels
+from .kernels.refine import MIN_GRADIENT_ENERGY, refine_kernel
+
 __all__ = ['refine_disparity']
 
-_MIN_GRADIENT_ENERGY = 1e-3
+#: Pixel types the compiled kernel reads as they are; others are converted to float32 first.
+_KERNEL_DTYPES = (np.dtype(np.uint8), np.dtype(np.uint16), np.dtype(np.float32))
 
 
 def _runs(image: NDArray[np.generic], ys: NDArray[np.int64], x0: NDArray[np.int64],
@@ -50,7 +60,8 @@ def refine_disparity(left_mean: NDArray[np.generic], right_mean: NDArray[np.gene
     Parameters
     ----------
     left_mean, right_mean : ndarray, shape (H, W)
-        The mean images (step 1) of the pair, float or uint8 (any common scale).
+        The mean images (step 1) of the pair, or their channel sums (any common scale):
+        uint8, uint16 or float32 (other types are read as float32).
     xy : ndarray, shape (N, 2)
         Left points, integer-valued.
     disparity_px : ndarray of float32, shape (N,)
@@ -67,10 +78,24 @@ def refine_disparity(left_mean: NDArray[np.generic], right_mean: NDArray[np.gene
     ndarray of float32, shape (N,)
 
     """
+    if left_mean.ndim != 2 or left_mean.shape != right_mean.shape:
+        msg = (f'the two images must be (H, W) and of the same size, not {left_mean.shape} '
+               f'and {right_mean.shape}')
+        raise ValueError(msg)
     result = np.array(disparity_px, np.float32)
     n = result.shape[0]
     if n == 0:
         return result
+    refine = _refine_compiled if kernels.enabled() else _refine_numpy
+    return refine(left_mean, right_mean, xy, result, half_width_px=half_width_px,
+                  half_height_px=half_height_px, iterations=iterations, max_step_px=max_step_px)
+
+
+def _refine_numpy(left_mean: NDArray[np.generic], right_mean: NDArray[np.generic],
+                  xy: NDArray[np.floating], result: NDArray[np.float32], *, half_width_px: int,
+                  half_height_px: int, iterations: int,
+                  max_step_px: float) -> NDArray[np.float32]:
+    """:func:`refine_disparity` in numpy, the reference; refines ``result`` (N,) in place."""
     height, width = left_mean.shape
     xs = np.asarray(xy[:, 0], np.int64)
     ys = np.asarray(xy[:, 1], np.int64)
@@ -135,8 +160,34 @@ def refine_disparity(left_mean: NDArray[np.generic], right_mean: NDArray[np.gene
             scale = np.where(right_std > 1e-6, left_std / np.maximum(right_std, 1e-6), 1.0)
             # sum g (scale (r - mean r) - left_c) = scale (sum g r - mean r sum g) - sum g left_c
             step = (scale * (g_right - mean_r * g_sum) - g_left) / g_energy
-        step = np.where(g_energy > _MIN_GRADIENT_ENERGY, step, 0.0)
+        step = np.where(g_energy > MIN_GRADIENT_ENERGY, step, 0.0)
         d += np.clip(step, -0.5, 0.5)
     keep = np.isfinite(d) & (np.abs(d - d0) <= max_step_px)
     result[index[keep]] = d[keep].astype(np.float32)
     return result
+
+
+def _kernel_image(image: NDArray[np.generic]) -> NDArray[np.generic]:
+    """``image`` as the kernel reads it: C-contiguous uint8, uint16 or float32 (no copy if so)."""
+    if image.dtype in _KERNEL_DTYPES:
+        return np.ascontiguousarray(image)
+    return np.ascontiguousarray(image, np.float32)  # as the numpy version reads the pixels
+
+
+def _refine_compiled(left_mean: NDArray[np.generic], right_mean: NDArray[np.generic],
+                     xy: NDArray[np.floating], disparity: NDArray[np.float32], *,
+                     half_width_px: int, half_height_px: int, iterations: int,
+                     max_step_px: float) -> NDArray[np.float32]:
+    """:func:`refine_disparity` by the compiled kernel (:mod:`.kernels.refine`).
+
+    ``disparity`` (N,) is not changed: the refined values are a new array.
+    """
+    xs = np.ascontiguousarray(xy[:, 0], np.int64)
+    ys = np.ascontiguousarray(xy[:, 1], np.int64)
+    disparity = np.ascontiguousarray(disparity, np.float32)
+    gradient = np.empty((2 * half_height_px + 1, 2 * half_width_px + 1), np.float64)
+    out = np.empty(disparity.shape[0], np.float32)
+    refine_kernel(_kernel_image(left_mean), _kernel_image(right_mean), xs, ys, disparity,
+                  int(half_width_px), int(half_height_px), int(iterations), float(max_step_px),
+                  gradient, out)
+    return out
