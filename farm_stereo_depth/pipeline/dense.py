@@ -11,9 +11,12 @@ Speed (640x480, ~5000 matches, this project's 2-core VM):
 
 * The triangulation is OpenCV's incremental Delaunay (``cv2.Subdiv2D``), ~5 ms for 5000 points
   where scipy's Qhull took ~18 ms. Its triangles come back as corner coordinates, which are the
-  inserted float32 points bit for bit, so they are mapped back to point indices by sorting the
-  points' bit patterns and searching them. Qhull remains the fallback should a corner not be
-  found.
+  inserted float32 points bit for bit, so they are mapped back to point indices by their bit
+  patterns: sorted and searched in numpy (0.7 ms for 5258 triangles of 2650 points), looked up
+  in a hash table by the compiled kernel (0.04 ms). Qhull remains the fallback should a corner
+  not be found. The insertion itself (~2.5 ms for those 2650 points) is now most of the
+  dense map's time; inserting in Hilbert-curve order took ~30% less, but changed 1-3% of the
+  triangles (ties between cocircular pixel positions), so the order is kept.
 * Matches are triangulated one per 2x2 px cell (the first of each): neighbouring Canny pixels of
   one edge only add sliver triangles. On six farm scenes at ``downscale`` 4 this kept the known
   share of the image within 0.1 point and the share off by more than 1 px within 0.5 point
@@ -25,15 +28,24 @@ Speed (640x480, ~5000 matches, this project's 2-core VM):
 * The rasterizer walks scanlines: for each triangle and grid row it crosses, the span between
   its edges, then the nodes of that span, each evaluated on the triangle's plane. Only nodes
   inside triangles are touched (the bounding-box version tested about twice as many, each
-  with three barycentric coordinates in float64), ~4x faster.
-* The distance limit is a chamfer distance transform on 2x2 px cells (see :func:`_far_from`).
+  with three barycentric coordinates in float64), ~4x faster. With the compiled kernels
+  (:mod:`.kernels.raster`) the same scanlines and the same arithmetic, node for node, run as
+  loops: 0.26 ms where numpy took 2.1 ms (5258 triangles on the 160 x 120 grid), the same map
+  bit for bit.
+* The distance limit is a chamfer distance transform on 2x2 px cells (see :func:`_far_from`),
+  ~0.45 ms, of which OpenCV's transform is ~0.35 ms (a compiled two-pass chamfer was no
+  faster, and OpenCV's own differs from it in the last bits).
+* The thinning to one point per cell and the long-edge filter are compiled loops too (0.01 and
+  0.03 ms, where ``np.unique`` took 0.08 ms and the numpy filter 0.66 ms).
 * The work is split in two: :func:`plan_dense` needs only where the matches are (the
   triangulation, the long-edge filter, the distance limit), :func:`interpolate` their
   disparities, so that the pipeline plans while the disparities are still being refined.
 
-In all, ~7 ms per 640x480 pair where the first version took ~40 ms (~3700 matches) to ~60 ms
-(~5000 matches), with the same map on planes and on farm scenes the same known share (+-1
-point) and the same share within 1 px (+-0.5 point).
+In all, :func:`plan_dense` and :func:`interpolate` together take ~3.7-3.9 ms with the
+compiled kernels and ~7.4-8.1 ms with numpy alone (4000-4300 matches of rendered farm scenes,
+the least of 60 runs; 3.0 against 5.9 ms for 2900 matches), where the first version took
+~40 ms (~3700 matches) to ~60 ms (~5000 matches), with the same map on planes and on farm
+scenes the same known share (+-1 point) and the same share within 1 px (+-0.5 point).
 """
 
 from __future__ import annotations
@@ -45,6 +57,15 @@ import cv2
 import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial import Delaunay, QhullError
+
+from . import kernels
+from .kernels.raster import (
+    corner_indices,
+    first_per_cell,
+    mark_support,
+    rasterize_kernel,
+    short_triangles,
+)
 
 __all__ = ['DensePlan', 'dense_disparity', 'interpolate', 'plan_dense', 'rasterize_triangles',
            'triangulate']
@@ -74,17 +95,29 @@ def triangulate(points: NDArray[np.floating], *, width: int, height: int) -> NDA
     corners = np.asarray(subdiv.getTriangleList(), np.float32).reshape(-1, 3, 2)
     if corners.shape[0] == 0:
         return np.zeros((0, 3), np.int64)
-    keys = xy.view(np.int64).ravel()
-    order = np.argsort(keys, kind='stable')
-    sorted_keys = keys[order]
-    wanted = np.ascontiguousarray(corners).view(np.int64).reshape(-1)
-    at = np.clip(np.searchsorted(sorted_keys, wanted), 0, sorted_keys.size - 1)
-    if not np.array_equal(sorted_keys[at], wanted):
+    # A float32 point's two bit patterns are one int64 key.
+    index = _key_indices(xy.view(np.int64).ravel(),
+                         np.ascontiguousarray(corners).view(np.int64).reshape(-1))
+    if index is None:
         try:
             return np.asarray(Delaunay(xy.astype(np.float64)).simplices, np.int64)
         except QhullError:
             return np.zeros((0, 3), np.int64)
-    return order[at].reshape(-1, 3).astype(np.int64)
+    return index.reshape(-1, 3)
+
+
+def _key_indices(keys: NDArray[np.int64],
+                 wanted: NDArray[np.int64]) -> NDArray[np.int64] | None:
+    """Index of the first of ``keys`` equal to each of ``wanted``; None if one is missing."""
+    if kernels.enabled():
+        out = np.empty(wanted.shape[0], np.int64)
+        return out if corner_indices(keys, wanted, out) else None
+    order = np.argsort(keys, kind='stable')
+    sorted_keys = keys[order]
+    at = np.clip(np.searchsorted(sorted_keys, wanted), 0, sorted_keys.size - 1)
+    if not np.array_equal(sorted_keys[at], wanted):
+        return None
+    return order[at].astype(np.int64)
 
 
 def rasterize_triangles(vertices: NDArray[np.float64], values: NDArray[np.float64],
@@ -108,7 +141,39 @@ def rasterize_triangles(vertices: NDArray[np.float64], values: NDArray[np.float6
     ndarray of float32, shape (height, width)
         Interpolated values; NaN at nodes outside every triangle.
 
+    Notes
+    -----
+    A node on an edge shared by two triangles gets the value of the later one (the two agree
+    up to rounding). With the compiled kernels this runs :func:`_rasterize_compiled`, else
+    :func:`_rasterize_numpy`: the same values.
+
     """
+    if kernels.enabled():
+        return _rasterize_compiled(vertices, values, simplices, width=width, height=height)
+    return _rasterize_numpy(vertices, values, simplices, width=width, height=height)
+
+
+def _rasterize_compiled(vertices: NDArray[np.float64], values: NDArray[np.float64],
+                        simplices: NDArray[np.integer], *, width: int,
+                        height: int) -> NDArray[np.float32]:
+    """:func:`rasterize_triangles` by the compiled scanline loop (:mod:`.kernels.raster`)."""
+    out = np.full((height, width), np.nan, np.float32)
+    if simplices.shape[0] == 0:
+        return out
+    count = vertices.shape[0]
+    if simplices.min() < -count or simplices.max() >= count:
+        msg = f'triangle corner index out of range for {count} vertices'
+        raise IndexError(msg)
+    rasterize_kernel(np.ascontiguousarray(vertices, np.float64),
+                     np.ascontiguousarray(values, np.float64),
+                     np.ascontiguousarray(simplices, np.int64), _EDGE_EPS, out)
+    return out
+
+
+def _rasterize_numpy(vertices: NDArray[np.float64], values: NDArray[np.float64],
+                     simplices: NDArray[np.integer], *, width: int,
+                     height: int) -> NDArray[np.float32]:
+    """:func:`rasterize_triangles` in numpy: arrays of scanlines, of spans, then of nodes."""
     out = np.full((height, width), np.nan, np.float32)
     if simplices.shape[0] == 0:
         return out
@@ -198,35 +263,56 @@ def plan_dense(xy: NDArray[np.floating], *, width: int, height: int, max_distanc
                      np.zeros((0, 3), np.int64), None)
     if xy.shape[0] < 3:
         return none
-    all_points = np.asarray(xy, np.float64)
-    cell = np.floor(all_points / _CELL_PX).astype(np.int64)
-    _, first = np.unique(cell[:, 1] * (width // _CELL_PX + 2) + cell[:, 0], return_index=True)
-    first.sort()
+    all_points = np.ascontiguousarray(xy, np.float64)
+    first = _first_per_cell(all_points, width=width)
     points = all_points[first]
     simplices = triangulate(points, width=width, height=height)
     if simplices.shape[0] == 0:
         return none  # all points on a line: no area to interpolate over
     limit = 3.0 * max_distance_px if max_edge_px is None else max_edge_px
+    # Grid node (i, j) sits at the centre of its step x step block of full-resolution pixels.
+    return DensePlan(width, height, step, first, (points + 0.5) / step - 0.5,
+                     _short_triangles(points, simplices, float(limit)),
+                     _far_from(all_points, width=width, height=height,
+                               max_distance_px=max_distance_px))
+
+
+def _first_per_cell(points: NDArray[np.float64], *, width: int) -> NDArray[np.int64]:
+    """Find the first of ``points`` (M, 2) in each cell of ``_CELL_PX`` px: indices, in order."""
+    stride = width // _CELL_PX + 2
+    if kernels.enabled():
+        out = np.empty(points.shape[0], np.int64)
+        kept = first_per_cell(points, _CELL_PX, stride, out)
+        return out[:kept]
+    cell = np.floor(points / _CELL_PX).astype(np.int64)
+    _, first = np.unique(cell[:, 1] * stride + cell[:, 0], return_index=True)
+    first.sort()
+    return np.asarray(first, np.int64)
+
+
+def _short_triangles(points: NDArray[np.float64], simplices: NDArray[np.int64],
+                     limit: float) -> NDArray[np.int64]:
+    """Keep the triangles (T, 3) of ``simplices`` with no edge longer than ``limit``."""
+    if kernels.enabled():
+        out = np.empty_like(simplices)
+        kept = short_triangles(points, np.ascontiguousarray(simplices), limit, out)
+        return out[:kept]
     corners = points[simplices]
     edges = corners - np.roll(corners, 1, axis=1)
     longest = np.sqrt((edges * edges).sum(axis=2)).max(axis=1)
-    # Grid node (i, j) sits at the centre of its step x step block of full-resolution pixels.
-    return DensePlan(width, height, step, first.astype(np.int64), (points + 0.5) / step - 0.5,
-                     simplices[longest <= limit],
-                     _far_from(all_points, width=width, height=height,
-                               max_distance_px=max_distance_px))
+    return np.asarray(simplices[longest <= limit], np.int64)
 
 
 def interpolate(plan: DensePlan, disparity_px: NDArray[np.floating]) -> NDArray[np.float32]:
     """Dense disparity (H, W) float32 of the planned matches with these disparities (M,)."""
     width, height, step = plan.width, plan.height, plan.downscale
-    out = np.full((height, width), np.nan, np.float32)
     if plan.far is None:
-        return out
+        return np.full((height, width), np.nan, np.float32)
+    out = np.empty((height, width), np.float32)  # every pixel is written below
     values = np.asarray(disparity_px, np.float64)[plan.vertices]
     grid_w, grid_h = -(-width // step), -(-height // step)
-    # (Rasterizing two halves of the triangles on two threads gained nothing: the rasterizer
-    # is many small numpy steps, and the threads mostly waited for each other.)
+    # (Rasterizing two halves of the triangles on two threads gained nothing with the numpy
+    # rasterizer: it is many small numpy steps, and the threads mostly waited for each other.)
     coarse = rasterize_triangles(plan.grid_xy, values, plan.simplices, width=grid_w,
                                  height=grid_h)
     if step > 1 and (grid_w * step, grid_h * step) == (width, height):
@@ -264,11 +350,14 @@ def _far_from(points: NDArray[np.float64], *, width: int, height: int,
     """
     cells_w, cells_h = -(-width // _SUPPORT_CELL_PX), -(-height // _SUPPORT_CELL_PX)
     support = np.full((cells_h, cells_w), 255, np.uint8)
-    ix = np.clip(np.rint(points[:, 0]).astype(np.int64), 0, width - 1) // _SUPPORT_CELL_PX
-    iy = np.clip(np.rint(points[:, 1]).astype(np.int64), 0, height - 1) // _SUPPORT_CELL_PX
-    support[iy, ix] = 0
+    if kernels.enabled():
+        mark_support(points, width, height, _SUPPORT_CELL_PX, support)
+    else:
+        ix = np.clip(np.rint(points[:, 0]).astype(np.int64), 0, width - 1) // _SUPPORT_CELL_PX
+        iy = np.clip(np.rint(points[:, 1]).astype(np.int64), 0, height - 1) // _SUPPORT_CELL_PX
+        support[iy, ix] = 0
     distance = cv2.distanceTransform(support, cv2.DIST_L2, 3)
     far = (distance > max_distance_px / _SUPPORT_CELL_PX).astype(np.uint8)
     full = cv2.resize(far, (cells_w * _SUPPORT_CELL_PX, cells_h * _SUPPORT_CELL_PX),
                       interpolation=cv2.INTER_NEAREST)
-    return np.asarray(full[:height, :width] > 0)
+    return np.asarray(full[:height, :width]).view(np.bool_)  # 0 or 1: a valid bool view
