@@ -10,21 +10,39 @@ computed once per image (:func:`gradients`, int16, ~0.1 ms) and handed to every 
 threshold search (``cv2.Canny(dx, dy, ...)`` gives the same edges as Canny on the image with
 aperture 3); edge pixels are listed by ``cv2.findNonZero`` (~0.2 ms for 18000 points, row-major
 like ``np.nonzero``, which took ~1 ms).
+
+With the compiled kernels (:mod:`.kernels.canny`), :class:`CannyMaxima` suppresses the
+non-maxima of an image once, and each threshold then costs one hysteresis pass that lists the
+edge pixels itself: the same points as ``cv2.Canny`` and ``cv2.findNonZero``, pixel for pixel.
+On a rendered 640x480 textured plane, 18000 points wanted (min of 40 runs, two OpenCV threads):
+the suppression takes ~0.27 ms and each threshold ~0.28 ms; :func:`canny_points` ~0.6 ms
+(``cv2``: ~1.5 ms) and :func:`auto_canny` with three thresholds ~1.1 ms (``cv2``: ~3.7 ms).
+With one OpenCV thread, OpenCV hands Canny to Intel IPP when it has it, whose edges differ
+from OpenCV's own at thresholds within float32 rounding of a gradient magnitude; the kernels,
+which follow OpenCV's own, then leave Canny to OpenCV.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 import math
+import threading
+from typing import Any
 
 import cv2
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ['EdgePoints', 'Gradients', 'auto_canny', 'canny_points', 'gradients', 'smooth']
+from . import kernels
+from .kernels.canny import hysteresis, padded_stride, suppress
+from .workspace import Workspace
+
+__all__ = ['CannyMaxima', 'EdgePoints', 'Gradients', 'auto_canny', 'canny_points', 'gradients',
+           'smooth']
 
 _MAX_THRESHOLD = 1000.0
 _MIN_THRESHOLD = 1.0
+_INT32_MIN = -2147483648
 
 #: Sobel derivatives (dx, dy) of a smoothed image, int16, aperture 3.
 Gradients = tuple[NDArray[np.int16], NDArray[np.int16]]
@@ -79,12 +97,103 @@ def _edge_xy(edges: NDArray[np.uint8]) -> NDArray[np.int32]:
     return np.asarray(found, np.int32).reshape(-1, 2)
 
 
+def _integer_threshold(threshold: float) -> int | None:
+    """OpenCV's integer bound on the squared magnitude for an L2 Canny threshold.
+
+    ``cvFloor(t * t)`` after clipping ``t`` to 32767 (NaN counts as 32767 there too), ``t``
+    itself when not positive; None when that is no int32.
+    """
+    clipped = min(32767.0, threshold)  # as std::min(32767.0, t): NaN gives 32767
+    if clipped > 0:
+        clipped *= clipped
+    if not math.isfinite(clipped) or math.floor(clipped) < _INT32_MIN:
+        return None
+    return math.floor(clipped)
+
+
+def _opencv_uses_ipp(shape: tuple[int, ...]) -> bool:
+    """Tell whether ``cv2.Canny(dx, dy, ...)`` of this size runs Intel IPP's Canny here.
+
+    OpenCV hands it to IPP (when built with it, and not turned off) only with one OpenCV thread
+    and for images larger than 3x3. IPP takes the thresholds as float32 and (as measured)
+    compares squared magnitudes with their float32 squares, not with OpenCV's integer
+    thresholds: where a threshold lies within float32 rounding of a magnitude, the edges differ.
+    """
+    ipp = getattr(cv2, 'ipp', None)
+    return (ipp is not None and bool(ipp.useIPP()) and cv2.getNumThreads() <= 1
+            and len(shape) >= 2 and shape[0] > 3 and shape[1] > 3)
+
+
+def _use_kernels(shape: tuple[int, ...]) -> bool:
+    """Tell whether Canny of an image of this size runs on the compiled kernels."""
+    return kernels.enabled() and not _opencv_uses_ipp(shape)
+
+
+_THREAD_SCRATCH = threading.local()
+
+
+def _scratch(name: str, shape: tuple[int, ...], dtype: type, *,
+             zero: bool = False) -> NDArray[Any]:
+    """Return the calling thread's scratch array ``name`` (made on first use, then reused)."""
+    workspace = getattr(_THREAD_SCRATCH, 'workspace', None)
+    if workspace is None:
+        workspace = _THREAD_SCRATCH.workspace = Workspace(max_arrays=8)
+    return workspace.array(f'canny.{name}', shape, dtype, zero=zero)
+
+
+class CannyMaxima:
+    """One image's Canny non-maximum suppression, and its edges at any pair of thresholds.
+
+    :meth:`edges` gives the pixels of ``cv2.Canny(dx, dy, low, high, L2gradient=True)`` in
+    row-major order (as ``cv2.findNonZero``). The suppression runs once, here; each call then
+    runs only the hysteresis (:mod:`.kernels.canny`). It calls ``cv2.Canny`` instead without
+    the compiled kernels, for thresholds out of int32 range, and when OpenCV would hand Canny
+    to Intel IPP (one OpenCV thread), whose edges differ at some thresholds. The instance is
+    not meant for two threads at once: the hysteresis marks its arrays for the time of a call.
+    """
+
+    def __init__(self, derivatives: Gradients) -> None:
+        dx, dy = derivatives
+        self._derivatives = derivatives
+        self._compiled = (kernels.enabled() and dx.ndim == 2 and dx.shape == dy.shape
+                          and dx.dtype == np.int16 and dy.dtype == np.int16)
+        if not self._compiled:
+            return
+        height, width = dx.shape
+        self._stride = padded_stride(width)
+        # Scratch reused by the thread from image to image (faulting in ~4 MB of fresh pages
+        # for every image cost more than the suppression itself); the hysteresis leaves the
+        # visited bitmap cleared as it found it.
+        self._marks = _scratch('marks', ((height + 2) * self._stride,), np.int32)
+        suppress(np.ascontiguousarray(dx), np.ascontiguousarray(dy), self._stride, self._marks)
+        self._queue = _scratch('queue', (height * width + 1,), np.uint64)
+        self._visited = _scratch('visited', (self._marks.size // 64,), np.uint64, zero=True)
+
+    def edges(self, low_threshold: float, high_threshold: float) -> NDArray[np.int32]:
+        """X, y (int32, shape (N, 2)) of the Canny edge pixels, row-major."""
+        dx, dy = self._derivatives
+        if low_threshold > high_threshold:
+            low_threshold, high_threshold = high_threshold, low_threshold
+        low = _integer_threshold(low_threshold)
+        high = _integer_threshold(high_threshold)
+        if not self._compiled or low is None or high is None or _opencv_uses_ipp(dx.shape):
+            return _edge_xy(np.asarray(cv2.Canny(dx, dy, low_threshold, high_threshold,
+                                                 L2gradient=True), np.uint8))
+        height, width = dx.shape
+        return hysteresis(self._marks, self._stride, height, width, low, high, self._queue,
+                          self._visited)
+
+
 def canny_points(smoothed: NDArray[np.uint8], *, high_threshold: float, low_ratio: float,
                  derivatives: Gradients | None = None) -> EdgePoints:
     """Canny edge pixels of a smoothed image at a fixed high threshold.
 
     ``derivatives`` are the image's :func:`gradients`, when already computed.
     """
+    if _use_kernels(smoothed.shape):
+        maxima = CannyMaxima(gradients(smoothed) if derivatives is None else derivatives)
+        return EdgePoints(xy=maxima.edges(high_threshold * low_ratio, high_threshold),
+                          high_threshold=float(high_threshold))
     edges = _canny(smoothed, high_threshold, low_ratio, derivatives)
     return EdgePoints(xy=_edge_xy(edges), high_threshold=float(high_threshold))
 
@@ -126,13 +235,20 @@ def auto_canny(smoothed: NDArray[np.uint8], *, target_count: int, low_ratio: flo
         share = min(0.99, 3.0 * target_count / magnitude.size)
         start_threshold = float(np.quantile(magnitude[::2, ::2], 1.0 - share))
     threshold = float(np.clip(start_threshold, _MIN_THRESHOLD, _MAX_THRESHOLD))
-    tried: list[tuple[float, NDArray[np.uint8], int]] = []
+    maxima = CannyMaxima(derivatives) if _use_kernels(derivatives[0].shape) else None
+    # Each try's edges: a mask from cv2.Canny, or the points from the compiled kernels.
+    tried: list[tuple[float, NDArray[np.uint8] | NDArray[np.int32], int]] = []
     too_many: tuple[float, int] | None = None  # (threshold, count) with count > target
     too_few: tuple[float, int] | None = None
     for _ in range(max_iterations):
-        edges = _canny(smoothed, threshold, low_ratio, derivatives)
-        count = int(cv2.countNonZero(edges))
-        tried.append((threshold, edges, count))
+        if maxima is not None:
+            found: NDArray[np.uint8] | NDArray[np.int32] = maxima.edges(threshold * low_ratio,
+                                                                         threshold)
+            count = int(found.shape[0])
+        else:
+            found = _canny(smoothed, threshold, low_ratio, derivatives)
+            count = int(cv2.countNonZero(found))
+        tried.append((threshold, found, count))
         if abs(count - target_count) <= tolerance * target_count:
             break
         if count > target_count:
@@ -158,4 +274,8 @@ def auto_canny(smoothed: NDArray[np.uint8], *, target_count: int, low_ratio: flo
             break
         threshold = new_threshold
     best_threshold, best_edges, _ = min(tried, key=lambda t: abs(t[2] - target_count))
-    return EdgePoints(xy=_edge_xy(best_edges), high_threshold=best_threshold)
+    if maxima is None:
+        xy = _edge_xy(np.asarray(best_edges, np.uint8))
+    else:
+        xy = np.asarray(best_edges, np.int32)
+    return EdgePoints(xy=xy, high_threshold=best_threshold)
