@@ -7,6 +7,9 @@ of the ``rows x cols`` blocks, at most an equal share of the target, strongest g
 the share a block cannot use (sky, blank road) is handed on to the blocks that have more
 candidates. The points are still Canny edge pixels of the mean image, so the rest of the
 pipeline is unchanged.
+
+Speed (18000 candidates, 640x480): ~0.7 ms in numpy, most of it indexing and sorting; the
+compiled selection (:mod:`.kernels.balance`) keeps the same points in ~0.1 ms.
 """
 
 from __future__ import annotations
@@ -15,7 +18,9 @@ import cv2
 import numpy as np
 from numpy.typing import NDArray
 
+from . import kernels
 from .features import EdgePoints
+from .kernels.balance import block_strength, select_strongest
 
 __all__ = ['balance_points']
 
@@ -67,8 +72,17 @@ def balance_points(candidates: EdgePoints, smoothed: NDArray[np.uint8], *, targe
         return candidates
     height, width = smoothed.shape
     # int16 Sobel: the same values as float Sobel, at a fraction of the memory and time.
-    gx = cv2.Sobel(smoothed, cv2.CV_16S, 1, 0, ksize=3)
-    gy = cv2.Sobel(smoothed, cv2.CV_16S, 0, 1, ksize=3)
+    gx = np.asarray(cv2.Sobel(smoothed, cv2.CV_16S, 1, 0, ksize=3), np.int16)
+    gy = np.asarray(cv2.Sobel(smoothed, cv2.CV_16S, 0, 1, ksize=3), np.int16)
+    if kernels.enabled():
+        n = xy.shape[0]
+        block, strength = np.empty(n, np.int64), np.empty(n, np.int64)
+        available = np.empty(rows * cols, np.int64)
+        block_strength(np.ascontiguousarray(xy, np.int32), gx, gy, width, height, cols, rows,
+                       block, strength, available)
+        chosen = np.empty(n, np.int64)
+        count = select_strongest(block, strength, _shares(available, target_count), chosen)
+        return EdgePoints(xy=xy[chosen[:count]], high_threshold=candidates.high_threshold)
     strength = (np.abs(gx[xy[:, 1], xy[:, 0]].astype(np.int32))
                 + np.abs(gy[xy[:, 1], xy[:, 0]].astype(np.int32)))
     block = (np.minimum(xy[:, 1] * rows // height, rows - 1) * cols

@@ -20,7 +20,9 @@ import cv2
 import numpy as np
 from numpy.typing import NDArray
 
+from . import kernels
 from .errors import ImageError
+from .kernels.channels import interleave_channels
 from .workspace import Workspace
 
 __all__ = ['Channels', 'as_rgb', 'five_channels']
@@ -86,6 +88,11 @@ def five_channels(rgb: NDArray[np.uint8], *, workspace: Workspace | None = None,
 
     hsv = cv2.cvtColor(rgb, cv2.COLOR_RGB2HSV, dst=buffer('hsv', (height, width, 3)))
     stack = buffer('stack', (height, width, 5))
+    if kernels.enabled():
+        total_u16 = buffer('sum', (height, width), np.uint16)
+        mean = buffer('mean_u8', (height, width))
+        interleave_channels(rgb, np.asarray(hsv, np.uint8), stack, total_u16, mean)
+        return Channels(stack=stack, mean_u8=mean, sum_u16=total_u16)
     cv2.mixChannels([rgb, hsv], [stack], _TO_STACK)
     # Box sums of 5 consecutive bytes: at 5 x (x = 0 .. W-1) the five channels of pixel x.
     runs = cv2.boxFilter(stack.reshape(height, width * 5), cv2.CV_16U, (5, 1),
