@@ -15,17 +15,18 @@ Methods (``PipelineParams.method``):
 ``sgbm``
     OpenCV StereoSGBM; its disparity at the left Canny points counts as its matches.
 
-Speed. With ``threads=2`` (the default) the steps that do not depend on each other run side by
-side (:mod:`.parallel`): the two images' channels and smoothing; the left image's Canny points
-next to both images' coarse maps; the matching of a first share of the left points next to the
-right image's points and then the rest of the matching; the energy filter and the dense map's
-triangulation next to the sub-pixel refinement of every initial match (the kept ones are taken
-afterwards). The result does not depend on the thread count. On this project's 2-core VM, six
-farm scenes and two planes, one pipeline, median total per 640x480 pair: 29 ms with two threads,
-43 ms with one, when the machine is otherwise idle (with the other core busy, two threads are no
-faster than one). The first version took 135-149 ms on the same pairs with its own defaults
-(4000 points, disparities up to 96); the present code with those settings takes 24 / 33 ms.
-Every module says what it does for speed and what that was measured to cost or save.
+Speed. The loops over points and pixels run as compiled kernels (:mod:`.kernels`), which
+release the interpreter lock. With ``threads=2`` (the default) the steps that do not depend on
+each other run side by side (:mod:`.parallel`): the two images' channels and smoothing; the
+left image's Canny points next to both images' coarse maps, the left image's inverse norms going
+to whichever thread is free first; the matching of half the left points on each thread; the
+energy filter and the dense map's triangulation next to the sub-pixel refinement of every
+initial match (the kept ones are taken afterwards) and the right image's points, which only the
+counts and the uniformity need. The result does not depend on the thread count. On this
+project's 2-core VM, four farm scenes, median total per 640x480 pair: about 15 ms with two
+threads and 28 ms with one; 35 ms with two threads on numpy alone (``FARM_STEREO_DEPTH_JIT=0``);
+the first version took 135-149 ms. Every module says what it does for speed and what that was
+measured to cost or save.
 """
 
 from __future__ import annotations
@@ -48,7 +49,7 @@ from .energy import energy
 from .errors import ImageError
 from .features import EdgePoints, Gradients, auto_canny, canny_points, gradients, smooth
 from .fine import FineImage, fine_descriptors, fine_image
-from .matching import DenseMatches, MatchImage, match_dense, match_image, match_points
+from .matching import DenseMatches, MatchImage, match_dense, match_image, match_points, with_norms
 from .mean_image import Channels, as_rgb, five_channels
 from .parallel import SideBySide
 from .params import PipelineParams
@@ -64,9 +65,6 @@ __all__ = ['MIN_IMAGE_SIZE_PX', 'StereoPipeline', 'compute_depth']
 
 #: Smallest width and height the pipeline accepts.
 MIN_IMAGE_SIZE_PX = 16
-#: Share of the left points the calling thread matches while the worker first finds the right
-#: image's points (~2.3 ms, against ~22 ms of matching at 640x480): both then end together.
-_FIRST_SHARE = 0.55
 
 T = TypeVar('T')
 
@@ -181,22 +179,65 @@ class StereoPipeline:
                               lambda: self._prepare(right_rgb, 'right', timer))
         ch_l, ch_r = prep_l[0], prep_r[0]
 
-        def view(prep: _Prepared, name: str) -> MatchImage | None:
+        def view(prep: _Prepared, name: str, norms: bool = True) -> MatchImage | None:
             if not dense_search:
                 return None
             return timer.run('descriptor', lambda: match_image(
-                prep[0], max_disparity_px=d_max, workspace=self._workspace, name=name))
+                prep[0], max_disparity_px=d_max, workspace=self._workspace, name=name,
+                norms=norms))
 
-        pts_l, (image_r, image_l) = both(
-            lambda: timer.run('features', lambda: self._left_points(prep_l)),
-            lambda: (view(prep_r, 'right'), view(prep_l, 'left')))
+        # The left image's inverse norms need its maps, made on the other thread: whichever
+        # thread is free first once they are there computes them (the two threads' shares of
+        # this step change with the scene: Canny's threshold search may take one try or four).
+        image_l: MatchImage | None = None
+        left_made = threading.Event()
+        norms_claimed = threading.Lock()
+        norms_done = threading.Event()
+
+        def left_norms() -> None:
+            nonlocal image_l
+            if not norms_claimed.acquire(blocking=False):
+                return
+            try:
+                if image_l is not None:
+                    made = image_l
+                    image_l = timer.run('descriptor', lambda: with_norms(
+                        made, ch_l, workspace=self._workspace, name='left'))
+            finally:
+                norms_done.set()
+
+        def left_points_and_norms() -> EdgePoints:
+            points = timer.run('features', lambda: self._left_points(prep_l))
+            left_made.wait()
+            left_norms()
+            norms_done.wait()
+            return points
+
+        def views() -> MatchImage | None:
+            nonlocal image_l
+            try:
+                image_l = view(prep_l, 'left', norms=False)
+            finally:
+                left_made.set()
+            image = view(prep_r, 'right')
+            left_norms()
+            norms_done.wait()
+            return image
+
+        if self._side_by_side.threads > 1:
+            pts_l, image_r = both(left_points_and_norms, views)
+        else:
+            pts_l = timer.run('features', lambda: self._left_points(prep_l))
+            image_l, image_r = view(prep_l, 'left'), view(prep_r, 'right')
 
         def right_points() -> EdgePoints:
             return timer.run('features', lambda: self._right_points(prep_r, pts_l))
 
+        pts_r: EdgePoints | None = None
         if image_l is not None and image_r is not None:
-            pts_r, initial = self._match_dense(pts_l, image_l, image_r, d_min, d_max, timer,
-                                               right_points)
+            # The improved matcher needs no right points: they are found later, next to the
+            # refinement, which leaves the other thread time for them.
+            initial = self._match_dense(pts_l, image_l, image_r, d_min, d_max, timer)
         else:
             pts_r = right_points()
             if method in ('improved', 'paper'):
@@ -207,12 +248,6 @@ class StereoPipeline:
             else:
                 initial = timer.run('matching', lambda: self._match_sgbm(
                     ch_l, ch_r, pts_l, d_min, d_max))
-        uni_l = timer.run('uniformity', lambda: uniformity(
-            pts_l.xy, width=width, height=height, cols=params.uniformity_cols,
-            rows=params.uniformity_rows))
-        uni_r = timer.run('uniformity', lambda: uniformity(
-            pts_r.xy, width=width, height=height, cols=params.uniformity_cols,
-            rows=params.uniformity_rows))
         left_xy, disparity, cost, confidence, dense_sgbm = initial
         initial_count = int(disparity.shape[0])
 
@@ -243,16 +278,27 @@ class StereoPipeline:
                 max_edge_px=params.dense_max_edge_px)) if planned else None
             return p, kept, plan
 
+        def found_right() -> EdgePoints:
+            return pts_r if pts_r is not None else right_points()
+
         if refined and self._side_by_side.threads > 1:
             # Each match is refined on its own: all of them on the worker, next to the energy
-            # filter and the triangulation, and the kept ones taken afterwards.
-            (p, kept, plan), refined_all = self._side_by_side.both(
-                filter_and_plan, lambda: refine(left_xy, disparity))
+            # filter and the triangulation, and the kept ones taken afterwards; then the right
+            # image's points, which only the counts and the uniformity need.
+            (p, kept, plan), (refined_all, pts_r) = self._side_by_side.both(
+                filter_and_plan, lambda: (refine(left_xy, disparity), found_right()))
             new_disparity = refined_all[kept]
         else:
+            pts_r = found_right()
             p, kept, plan = filter_and_plan()
             new_disparity = (refine(left_xy[kept], disparity[kept]) if refined
                              else disparity[kept])
+        uni_l = timer.run('uniformity', lambda: uniformity(
+            pts_l.xy, width=width, height=height, cols=params.uniformity_cols,
+            rows=params.uniformity_rows))
+        uni_r = timer.run('uniformity', lambda: uniformity(
+            pts_r.xy, width=width, height=height, cols=params.uniformity_cols,
+            rows=params.uniformity_rows))
         left_xy, cost, disparity = left_xy[kept], cost[kept], new_disparity
         confidence = confidence[kept] * p[kept].astype(np.float32) if p is not None \
             else confidence[kept]
@@ -322,8 +368,7 @@ class StereoPipeline:
 
     # Step 5, the improved matcher: every left point searches its whole row in the right image.
     def _match_dense(self, pts_l: EdgePoints, image_l: MatchImage, image_r: MatchImage,
-                     d_min: float, d_max: float, timer: _Timer,
-                     right_points: Callable[[], EdgePoints]) -> tuple[EdgePoints, _Initial]:
+                     d_min: float, d_max: float, timer: _Timer) -> _Initial:
         p = self.params
         width, height = image_l.width, image_l.coarse.height
         lxy = pts_l.xy[valid_support(pts_l.xy[:, 0], pts_l.xy[:, 1], width=width, height=height)]
@@ -337,14 +382,12 @@ class StereoPipeline:
                 max_ratio=p.uniqueness_ratio, max_cost=p.max_descriptor_cost))
 
         if self._side_by_side.threads < 2:
-            pts_r = right_points()
             found = search(lxy)
         else:
-            # Each point is matched on its own: a first share here, the rest on the worker
-            # after the right image's points, so that both threads end about together.
-            split = int(round(_FIRST_SHARE * lxy.shape[0]))
-            first, (pts_r, second) = self._side_by_side.both(
-                lambda: search(lxy[:split]), lambda: (right_points(), search(lxy[split:])))
+            # Each point is matched on its own: half of them on each thread.
+            split = lxy.shape[0] // 2
+            first, second = self._side_by_side.both(lambda: search(lxy[:split]),
+                                                    lambda: search(lxy[split:]))
             found = DenseMatches.joined(first, second, split)
         keep = np.ones(found.left_index.shape[0], bool)
         if p.uniqueness_ratio < 1.0:
@@ -353,8 +396,8 @@ class StereoPipeline:
             keep &= found.cost <= p.max_descriptor_cost
         idx = found.left_index[keep]
         confidence = np.clip(1.0 - found.ratio[keep], 0.0, 1.0).astype(np.float32)
-        return pts_r, (lxy[idx].astype(np.float32), found.disparity_px[keep], found.cost[keep],
-                       confidence, None)
+        return (lxy[idx].astype(np.float32), found.disparity_px[keep], found.cost[keep],
+                confidence, None)
 
     def _match_descriptors(self, ch_l: Channels, ch_r: Channels, pts_l: EdgePoints,
                            pts_r: EdgePoints, d_min: float, d_max: float,
