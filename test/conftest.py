@@ -25,3 +25,16 @@ os.environ.setdefault('MPLBACKEND', 'Agg')
 _PROFILE_DIR = tempfile.mkdtemp(prefix='fastdds_profile_')
 atexit.register(shutil.rmtree, _PROFILE_DIR, True)
 use_large_images_profile(os.environ, Path(_PROFILE_DIR) / 'fastdds_large_images.xml')
+
+
+def pytest_sessionstart(session):
+    """Compile (or load) the pipeline's kernels once, before any node process needs them.
+
+    The nodes the tests start then load them from numba's disk cache instead of each compiling
+    them while a test waits for its first output.
+    """
+    from farm_stereo_depth.pipeline.params import PipelineParams
+    from farm_stereo_depth.pipeline.warmup import warm_up
+
+    for method in ('improved', 'paper'):
+        warm_up(PipelineParams.for_method(method))

@@ -120,6 +120,7 @@ def format_report(report: dict[str, Any]) -> str:
         f'- OpenCV {machine["opencv_version"]} threads: {machine["opencv_threads"]}; pipeline '
         f'threads: {report["pipeline_threads"]}; numpy {machine["numpy_version"]}, '
         f'scipy {machine["scipy_version"]}, Python {machine["python_version"]}',
+        f'- compiled kernels: {machine.get("compiled_kernels", "unknown")}',
         f'- improved / sgbm (median totals): {ratio_text}',
         '',
         '## Targets',

@@ -21,10 +21,12 @@ def _cpu_model() -> str:
 
 
 def machine_info() -> dict[str, Any]:
-    """Processor model, cores, load average, OpenCV threads and versions, as JSON values."""
+    """Processor model, cores, load, OpenCV threads, versions and kernels, as JSON values."""
     import cv2
     import numpy as np
     import scipy
+
+    from ..pipeline.kernels import jit_status
 
     try:
         load = [round(x, 2) for x in os.getloadavg()]
@@ -39,4 +41,5 @@ def machine_info() -> dict[str, Any]:
         'numpy_version': np.__version__,
         'scipy_version': scipy.__version__,
         'python_version': platform.python_version(),
+        'compiled_kernels': jit_status(),
     }

@@ -37,6 +37,7 @@ message.
 from __future__ import annotations
 
 import math
+import signal
 import sys
 import threading
 from typing import Any, NamedTuple
@@ -65,6 +66,8 @@ from ..pipeline import (
     StereoPipeline,
     parameter_specs,
 )
+from ..pipeline.kernels import jit_status
+from ..pipeline.warmup import warm_up
 from ..rectify import CameraModel, RectifyError, StereoRectifier, rectify_enabled
 from ..visualization import draw_matches
 from .calibration_hold import CalibrationHold
@@ -463,9 +466,20 @@ class StereoDepthNode(Node):
 
     # Worker thread ------------------------------------------------------------------------
 
+    def _warm_up(self) -> None:
+        """Load the pipeline's compiled kernels before the first pair (worker thread)."""
+        try:
+            seconds = warm_up(self._pipeline_params)
+        except Exception as exc:  # a failed warm-up only moves the cost to the first pair
+            self.get_logger().warning(f'pipeline warm-up failed: {type(exc).__name__}: {exc}')
+            return
+        self.get_logger().info(f'pipeline ready: compiled kernels {jit_status()}, '
+                               f'loaded in {seconds:.1f} s')
+
     def _run_worker(self) -> None:
         pipeline: StereoPipeline | None = None
         pipeline_params: PipelineParams | None = None
+        self._warm_up()
         while not self._stop.is_set():
             job = self._handover.get(timeout_s=0.1)
             if job is None:
@@ -587,10 +601,21 @@ def main(args: list[str] | None = None) -> int:
         get_logger(NODE_NAME).fatal(f'invalid configuration: {exc}')
         code = 2
     finally:
+        # Stopping is bounded (the worker is joined with a timeout): a second Ctrl-C or SIGTERM
+        # while it runs must not kill the process halfway through, with a signal's exit code.
+        _ignore_stop_signals()
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()
+        _ignore_stop_signals()  # rclpy's shutdown puts back the handlers it found
     return code
+
+
+def _ignore_stop_signals() -> None:
+    if threading.current_thread() is not threading.main_thread():
+        return  # only the main thread may set handlers (main() run from a test's thread)
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, signal.SIG_IGN)
 
 
 if __name__ == '__main__':
