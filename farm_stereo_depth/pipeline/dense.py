@@ -32,7 +32,7 @@ Speed (640x480, ~5000 matches, this project's 2-core VM):
   (:mod:`.kernels.raster`) the same scanlines and the same arithmetic, node for node, run as
   loops: 0.26 ms where numpy took 2.1 ms (5258 triangles on the 160 x 120 grid), the same map
   bit for bit.
-* The distance limit is a chamfer distance transform on 2x2 px cells (see :func:`_far_from`),
+* The distance limit is a chamfer distance transform on 2x2 px cells (see :func:`far_from`),
   ~0.45 ms, of which OpenCV's transform is ~0.35 ms (a compiled two-pass chamfer was no
   faster, and OpenCV's own differs from it in the last bits).
 * The thinning to one point per cell and the long-edge filter are compiled loops too (0.01 and
@@ -50,6 +50,7 @@ scenes the same known share (+-1 point) and the same share within 1 px (+-0.5 po
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any, cast
 
@@ -67,7 +68,8 @@ from .kernels.raster import (
     short_triangles,
 )
 
-__all__ = ['DensePlan', 'dense_disparity', 'interpolate', 'plan_dense', 'rasterize_triangles',
+__all__ = ['DensePlan', 'dense_disparity', 'far_from', 'interpolate', 'plan_dense',
+           'rasterize_triangles',
            'triangulate']
 
 #: Slack in grid units when deciding whether a node lies on a triangle's edge.
@@ -250,13 +252,15 @@ class DensePlan:
 
 
 def plan_dense(xy: NDArray[np.floating], *, width: int, height: int, max_distance_px: float,
-               downscale: int, max_edge_px: float | None = None) -> DensePlan:
+               downscale: int, max_edge_px: float | None = None,
+               far: Callable[[], NDArray[np.bool_]] | None = None) -> DensePlan:
     """Triangulate the matches at ``xy`` (M, 2) and find the pixels too far from all of them.
 
     Triangles with an edge longer than ``max_edge_px`` (default: three times ``max_distance_px``)
     are not interpolated: they bridge gaps where the surface may not be planar (a tree line
     behind the road, a ridge between ruts), and would spread the far side's disparity into the
-    near.
+    near. ``far``, when given, returns :func:`far_from` of the same points, computed elsewhere
+    (another thread); it is called once the triangulation is done.
     """
     step = max(1, int(downscale))
     none = DensePlan(width, height, step, np.zeros(0, np.int64), np.zeros((0, 2)),
@@ -271,10 +275,10 @@ def plan_dense(xy: NDArray[np.floating], *, width: int, height: int, max_distanc
         return none  # all points on a line: no area to interpolate over
     limit = 3.0 * max_distance_px if max_edge_px is None else max_edge_px
     # Grid node (i, j) sits at the centre of its step x step block of full-resolution pixels.
-    return DensePlan(width, height, step, first, (points + 0.5) / step - 0.5,
-                     _short_triangles(points, simplices, float(limit)),
-                     _far_from(all_points, width=width, height=height,
-                               max_distance_px=max_distance_px))
+    short = _short_triangles(points, simplices, float(limit))
+    mask = far() if far is not None else far_from(all_points, width=width, height=height,
+                                                  max_distance_px=max_distance_px)
+    return DensePlan(width, height, step, first, (points + 0.5) / step - 0.5, short, mask)
 
 
 def _first_per_cell(points: NDArray[np.float64], *, width: int) -> NDArray[np.int64]:
@@ -339,8 +343,8 @@ def dense_disparity(xy: NDArray[np.floating], disparity_px: NDArray[np.floating]
     return interpolate(plan, disparity_px)
 
 
-def _far_from(points: NDArray[np.float64], *, width: int, height: int,
-              max_distance_px: float) -> NDArray[np.bool_]:
+def far_from(points: NDArray[np.floating], *, width: int, height: int,
+             max_distance_px: float) -> NDArray[np.bool_]:
     """Pixels (H, W) farther than ``max_distance_px`` from every point, by a chamfer distance.
 
     The distance transform runs on a grid of 2x2 px cells (a cell is near when a point lies in
@@ -348,13 +352,14 @@ def _far_from(points: NDArray[np.float64], *, width: int, height: int,
     Euclidean answer (0.52% of the pixels of a farm scene on the other side of the limit,
     against 0.53% for the full-resolution 3x3 chamfer).
     """
+    xy = np.ascontiguousarray(points, np.float64)
     cells_w, cells_h = -(-width // _SUPPORT_CELL_PX), -(-height // _SUPPORT_CELL_PX)
     support = np.full((cells_h, cells_w), 255, np.uint8)
     if kernels.enabled():
-        mark_support(points, width, height, _SUPPORT_CELL_PX, support)
+        mark_support(xy, width, height, _SUPPORT_CELL_PX, support)
     else:
-        ix = np.clip(np.rint(points[:, 0]).astype(np.int64), 0, width - 1) // _SUPPORT_CELL_PX
-        iy = np.clip(np.rint(points[:, 1]).astype(np.int64), 0, height - 1) // _SUPPORT_CELL_PX
+        ix = np.clip(np.rint(xy[:, 0]).astype(np.int64), 0, width - 1) // _SUPPORT_CELL_PX
+        iy = np.clip(np.rint(xy[:, 1]).astype(np.int64), 0, height - 1) // _SUPPORT_CELL_PX
         support[iy, ix] = 0
     distance = cv2.distanceTransform(support, cv2.DIST_L2, 3)
     far = (distance > max_distance_px / _SUPPORT_CELL_PX).astype(np.uint8)

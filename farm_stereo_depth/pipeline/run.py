@@ -43,7 +43,7 @@ from numpy.typing import NDArray
 
 from .balance import balance_points
 from .calibration import Calibration
-from .dense import DensePlan, interpolate, plan_dense
+from .dense import DensePlan, far_from, interpolate, plan_dense
 from .descriptor import valid_support
 from .energy import energy
 from .errors import ImageError
@@ -54,7 +54,7 @@ from .mean_image import Channels, as_rgb, five_channels
 from .parallel import SideBySide
 from .params import PipelineParams
 from .refine import refine_disparity
-from .result import Matches, PipelineResult
+from .result import Matches, PipelineResult, Uniformity
 from .sgbm import sgbm_disparity
 from .sift import sift_match
 from .triangulation import depth_from_disparity, points_from_disparity
@@ -262,43 +262,82 @@ class StereoPipeline:
 
         planned = dense_sgbm is None and params.dense_map
 
-        def filter_and_plan() -> tuple[NDArray[np.float64] | None, NDArray[np.bool_],
-                                       DensePlan | None]:
+        # With two threads, the distance limit of the dense map (which needs where the kept
+        # matches are, as the triangulation does) is found on the other thread meanwhile.
+        kept_ready = threading.Event()
+        kept_xy: list[NDArray[np.float32]] = []
+        far_done = threading.Event()
+        far_mask: list[NDArray[np.bool_]] = []
+
+        def filter_and_plan(
+                far: Callable[[], NDArray[np.bool_]] | None = None) -> tuple[
+                    NDArray[np.float64] | None, NDArray[np.bool_], DensePlan | None]:
             p = None
             kept = np.ones(initial_count, bool)
-            if filtered:
-                right_xy = left_xy - np.stack([disparity, np.zeros_like(disparity)], axis=1)
-                p = timer.run('energy_filter', lambda: energy(
-                    left_xy, right_xy, radius_px=params.energy_radius_px))
-                kept = p >= params.energy_min_ratio
+            try:
+                if filtered:
+                    right_xy = left_xy - np.stack([disparity, np.zeros_like(disparity)], axis=1)
+                    p = timer.run('energy_filter', lambda: energy(
+                        left_xy, right_xy, radius_px=params.energy_radius_px))
+                    kept = p >= params.energy_min_ratio
+                kept_xy.append(left_xy[kept])
+            finally:
+                kept_ready.set()
             # The triangulation needs only where the kept matches are, not their disparities.
             plan = timer.run('dense_map', lambda: plan_dense(
-                left_xy[kept], width=width, height=height,
+                kept_xy[0], width=width, height=height,
                 max_distance_px=params.dense_max_distance_px, downscale=params.dense_downscale,
-                max_edge_px=params.dense_max_edge_px)) if planned else None
+                max_edge_px=params.dense_max_edge_px, far=far)) if planned else None
             return p, kept, plan
 
+        def find_far() -> None:
+            kept_ready.wait()
+            if planned and kept_xy:
+                far_mask.append(timer.run('dense_map', lambda: far_from(
+                    kept_xy[0], width=width, height=height,
+                    max_distance_px=params.dense_max_distance_px)))
+
+        def found_far() -> NDArray[np.bool_]:
+            far_done.wait()
+            if far_mask:
+                return far_mask[0]
+            # The other thread failed (its error follows): find it here.
+            return far_from(kept_xy[0], width=width, height=height,
+                            max_distance_px=params.dense_max_distance_px)
+
         def found_right() -> EdgePoints:
-            return pts_r if pts_r is not None else right_points()
+            if pts_r is not None:
+                return pts_r
+            if right_candidates is not None:
+                candidates = right_candidates
+                return timer.run('features', lambda: self._right_balanced(prep_r, candidates))
+            return right_points()
+
+        right_candidates: EdgePoints | None = None
+
+        def refine_far_and_right() -> NDArray[np.float32]:
+            nonlocal right_candidates
+            try:
+                refined_all = refine(left_xy, disparity)
+                find_far()
+            finally:
+                far_done.set()
+            if pts_r is None:
+                right_candidates = timer.run('features', lambda: self._right_candidates(
+                    prep_r, pts_l))
+            return refined_all
 
         if refined and self._side_by_side.threads > 1:
             # Each match is refined on its own: all of them on the worker, next to the energy
-            # filter and the triangulation, and the kept ones taken afterwards; then the right
-            # image's points, which only the counts and the uniformity need.
-            (p, kept, plan), (refined_all, pts_r) = self._side_by_side.both(
-                filter_and_plan, lambda: (refine(left_xy, disparity), found_right()))
+            # filter and the triangulation, and the kept ones taken afterwards; then the dense
+            # map's distance limit and the right image's Canny points.
+            (p, kept, plan), refined_all = self._side_by_side.both(
+                lambda: filter_and_plan(found_far), refine_far_and_right)
             new_disparity = refined_all[kept]
         else:
-            pts_r = found_right()
             p, kept, plan = filter_and_plan()
             new_disparity = (refine(left_xy[kept], disparity[kept]) if refined
                              else disparity[kept])
-        uni_l = timer.run('uniformity', lambda: uniformity(
-            pts_l.xy, width=width, height=height, cols=params.uniformity_cols,
-            rows=params.uniformity_rows))
-        uni_r = timer.run('uniformity', lambda: uniformity(
-            pts_r.xy, width=width, height=height, cols=params.uniformity_cols,
-            rows=params.uniformity_rows))
         left_xy, cost, disparity = left_xy[kept], cost[kept], new_disparity
         confidence = confidence[kept] * p[kept].astype(np.float32) if p is not None \
             else confidence[kept]
@@ -306,14 +345,33 @@ class StereoPipeline:
 
         matches = timer.run('triangulation', lambda: _matches(
             left_xy, disparity, cost, confidence, calibration))
-        if dense_sgbm is not None:
-            dense = dense_sgbm
-        elif plan is not None:
-            dense_plan = plan
-            dense = timer.run('dense_map', lambda: interpolate(dense_plan, matches.disparity_px))
-        else:
-            dense = np.full((height, width), np.nan, np.float32)
-        depth = timer.run('dense_map', lambda: depth_from_disparity(dense, calibration))
+
+        def dense_and_depth() -> tuple[NDArray[np.float32], NDArray[np.float32]]:
+            if dense_sgbm is not None:
+                dense = dense_sgbm
+            elif plan is not None:
+                dense_plan = plan
+                dense = timer.run('dense_map', lambda: interpolate(dense_plan,
+                                                                   matches.disparity_px))
+            else:
+                dense = np.full((height, width), np.nan, np.float32)
+            return dense, timer.run('dense_map', lambda: depth_from_disparity(dense,
+                                                                             calibration))
+
+        def right_and_uniformity() -> tuple[EdgePoints, Uniformity, Uniformity]:
+            # The right image's points, which only the counts and the uniformity need, next to
+            # the dense map.
+            right = found_right()
+
+            def of(xy: NDArray[np.int32]) -> Uniformity:
+                return timer.run('uniformity', lambda: uniformity(
+                    xy, width=width, height=height, cols=params.uniformity_cols,
+                    rows=params.uniformity_rows))
+
+            return right, of(pts_l.xy), of(right.xy)
+
+        (dense, depth), (pts_r, uni_l, uni_r) = self._side_by_side.both(dense_and_depth,
+                                                                        right_and_uniformity)
         return PipelineResult(
             method=method, image_size=(width, height), left_points=pts_l.xy,
             right_points=pts_r.xy, initial_match_count=initial_count, matches=matches,
@@ -357,12 +415,17 @@ class StereoPipeline:
         return left
 
     def _right_points(self, prep: _Prepared, left: EdgePoints) -> EdgePoints:
-        p = self.params
+        return self._right_balanced(prep, self._right_candidates(prep, left))
+
+    def _right_candidates(self, prep: _Prepared, left: EdgePoints) -> EdgePoints:
         _, smooth_r, grad_r = prep
-        right = canny_points(smooth_r, high_threshold=left.high_threshold,
-                             low_ratio=p.canny_low_ratio, derivatives=grad_r)
+        return canny_points(smooth_r, high_threshold=left.high_threshold,
+                            low_ratio=self.params.canny_low_ratio, derivatives=grad_r)
+
+    def _right_balanced(self, prep: _Prepared, right: EdgePoints) -> EdgePoints:
+        p = self.params
         if p.method == 'improved' and p.feature_balance:
-            right = balance_points(right, smooth_r, target_count=p.target_feature_count,
+            right = balance_points(right, prep[1], target_count=p.target_feature_count,
                                    cols=p.uniformity_cols, rows=p.uniformity_rows)
         return right
 
