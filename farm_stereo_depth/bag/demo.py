@@ -29,6 +29,7 @@ import shutil
 import signal
 import subprocess
 import sys
+import tempfile
 import threading
 import time
 from typing import Any
@@ -180,6 +181,9 @@ class DemoSummary:
             f'{self.output_rate_hz:.1f} Hz',
             f'  latency (publish to depth): median {stats["latency_median_ms"]:.0f} ms, '
             f'95% {stats["latency_p95_ms"]:.0f} ms',
+            f'  latency in the node (receipt to publish, its diagnostics): median '
+            f'{_number(node.get("Latency p50 (ms)")):.0f} ms, 95% '
+            f'{_number(node.get("Latency p95 (ms)")):.0f} ms',
             f'  matches median {stats["matches_median"]:.0f}; uniformity of the left feature '
             f'points median {uniformity:.1f}% (node diagnostics)',
         ]
@@ -279,6 +283,11 @@ def run_demo(options: DemoOptions | None = None, *,
              log: Callable[[str], None] | None = None) -> DemoSummary:
     """Run the demo (see the module docstring).
 
+    The node and this process use the large-images Fast DDS profile (:mod:`..ros.dds_profile`)
+    unless the environment names a profile already: without it the full-size depth and
+    disparity images go over UDP in fragments, and a lost fragment holds back the reliable
+    topics behind it for hundreds of ms.
+
     Raises
     ------
     BagError
@@ -286,6 +295,22 @@ def run_demo(options: DemoOptions | None = None, *,
         does not come up; the node is stopped in every case.
 
     """
+    from ..ros.dds_profile import PROFILE_ENV, use_large_images_profile
+
+    saved_profile = os.environ.get(PROFILE_ENV)
+    with tempfile.TemporaryDirectory(prefix='farm_stereo_demo_') as tmp:
+        use_large_images_profile(os.environ, Path(tmp) / 'fastdds_large_images.xml')
+        try:
+            return _run_demo(options, log=log)
+        finally:
+            if saved_profile is None:
+                os.environ.pop(PROFILE_ENV, None)
+            else:
+                os.environ[PROFILE_ENV] = saved_profile
+
+
+def _run_demo(options: DemoOptions | None, *,
+              log: Callable[[str], None] | None) -> DemoSummary:
     options = options if options is not None else DemoOptions()
     say = log if log is not None else (lambda line: None)
     started = time.monotonic()
@@ -523,7 +548,7 @@ def _attach_diagnostics(summary: DemoSummary, records: list[FrameRecord],
         if topic != '/diagnostics' or data is None:
             continue
         depth_values = _diagnostic_values(data, 'depth')
-        for task in ('input', 'output'):
+        for task in ('input', 'output', 'processing'):
             summary.node_counts.update(_diagnostic_values(data, task))
         uniformity = _number(depth_values.get('Uniformity (%)'))
         if math.isfinite(uniformity):

@@ -53,3 +53,35 @@ def test_demo_fails_without_outputs_or_with_poor_accuracy(tmp_path):
     good = DemoSummary(options=options, records=[_record(97.0, 1.0)])
     _judge(good)
     assert good.ok and math.isnan(good.output_rate_hz)
+
+
+def test_demo_uses_the_large_images_profile_and_leaves_the_environment_as_it_was(
+        tmp_path, monkeypatch):
+    import os
+
+    import pytest
+
+    from farm_stereo_depth.bag.errors import BagError
+    from farm_stereo_depth.ros.dds_profile import PROFILE_ENV
+    seen = {}
+
+    def fake_run(options, *, log):
+        seen['profile'] = os.environ.get(PROFILE_ENV)
+        seen['text'] = open(seen['profile'], encoding='utf-8').read()
+        raise BagError('stop here')
+
+    monkeypatch.delenv(PROFILE_ENV, raising=False)
+    monkeypatch.setattr('farm_stereo_depth.bag.demo._run_demo', fake_run)
+    with pytest.raises(BagError):
+        run_demo(DemoOptions(bag=tmp_path, out_dir=tmp_path / 'demo'))
+    assert 'shm_large_images' in seen['text']
+    assert PROFILE_ENV not in os.environ
+    assert not os.path.exists(seen['profile'])
+    # A profile the user chose is kept.
+    chosen = tmp_path / 'mine.xml'
+    chosen.write_text('<profiles/>', encoding='utf-8')
+    monkeypatch.setenv(PROFILE_ENV, str(chosen))
+    with pytest.raises(BagError):
+        run_demo(DemoOptions(bag=tmp_path, out_dir=tmp_path / 'demo'))
+    assert seen['profile'] == str(chosen)
+    assert os.environ[PROFILE_ENV] == str(chosen)
