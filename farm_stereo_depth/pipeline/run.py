@@ -25,8 +25,8 @@ initial match (the kept ones are taken afterwards) and the right image's points,
 counts and the uniformity need. The result does not depend on the thread count. On this
 project's 2-core VM, four farm scenes, median total per 640x480 pair: 13-14 ms with two
 threads and about 21 ms with one; 34 ms with two threads on numpy alone
-(``FARM_STEREO_DEPTH_JIT=0``); the first version took 135-149 ms. Every module says what it does for speed and what that was
-measured to cost or save.
+(``FARM_STEREO_DEPTH_JIT=0``); the first version took 135-149 ms. Every module says what it
+does for speed and what that was measured to cost or save.
 """
 
 from __future__ import annotations
