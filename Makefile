@@ -33,7 +33,7 @@ pytest: venv
 test: lint pytest
 
 bench: venv
-	$(PY) -m farm_stereo_depth.cli.main bench
+	$(PY) -m farm_stereo_depth.cli.main bench --node --node-duration 60
 
 soak: venv
 	$(PY) -m farm_stereo_depth.ros.soak --duration 600

@@ -137,4 +137,30 @@ def format_report(report: dict[str, Any]) -> str:
         for key, value in node.items():
             text = f'{value:.1f}' if isinstance(value, float) else str(value)
             lines.append(f'| {key} | {text} |')
+        lines += ['', '## Node targets', '', *_node_verdicts(node)]
     return '\n'.join(lines) + '\n'
+
+
+#: The node's output keeps up when it is at least this share of the input rate.
+NODE_KEEPS_UP_SHARE = 0.95
+#: Latency p95 wanted from the node under a 30 Hz load, ms.
+NODE_LATENCY_P95_TARGET_MS = 50.0
+
+
+def _node_verdicts(node: dict[str, Any]) -> list[str]:
+    """Lines saying whether the node kept up and met the latency target."""
+    def number(key: str) -> float:
+        value = node.get(key)
+        return float(value) if isinstance(value, (int, float)) else float('nan')
+
+    rate_in, rate_out = number('input rate (Hz)'), number('output rate (Hz)')
+    keeps_up = bool(rate_out >= NODE_KEEPS_UP_SHARE * rate_in) if rate_in > 0 else None
+    lines = [f'- output keeps up with the input (>= {NODE_KEEPS_UP_SHARE:.0%} of it): '
+             f'{rate_out:.1f} of {rate_in:.1f} Hz, {_verdict(keeps_up)}']
+    for key, label in (('end-to-end latency p95 (ms)', 'publisher to depth'),
+                       ('node latency p95 (ms)', 'receipt to publish, in the node')):
+        value = number(key)
+        met = bool(value <= NODE_LATENCY_P95_TARGET_MS) if value == value else None
+        lines.append(f'- latency p95 ({label}) <= {NODE_LATENCY_P95_TARGET_MS:.0f} ms: '
+                     f'{value:.1f} ms, {_verdict(met)}')
+    return lines

@@ -113,3 +113,23 @@ def test_report_without_sgbm_says_the_ratio_is_not_measured():
                                    'scipy_version': '1', 'python_version': '3'})
     assert report['targets']['improved_over_sgbm'] is None
     assert 'n/a (not measured)' in format_report(report)
+
+
+@pytest.mark.parametrize(('rate_out', 'e2e_p95', 'node_p95', 'verdicts'), [
+    (29.9, 25.3, 19.8, ['met', 'met', 'met']),
+    (16.6, 121.0, 120.0, ['NOT met', 'NOT met', 'NOT met']),
+    (29.0, 55.0, 40.0, ['met', 'NOT met', 'met']),
+])
+def test_report_says_whether_the_node_met_its_targets(rate_out, e2e_p95, node_p95, verdicts):
+    machine = {'cpu_model': 'x', 'cpu_cores': 2, 'load_average_1_5_15_min': [],
+               'opencv_threads': 2, 'opencv_version': '5', 'numpy_version': '2',
+               'scipy_version': '1', 'python_version': '3'}
+    node = {'input rate (Hz)': 30.0, 'output rate (Hz)': rate_out,
+            'end-to-end latency p95 (ms)': e2e_p95, 'node latency p95 (ms)': node_p95}
+    report = build_report([_run('improved', [12.0])], pair_source='farm', pair_names=['a'],
+                          image_size=(640, 480), repeats=1, pipeline_threads=2, machine=machine,
+                          node=node)
+    text = format_report(report)
+    lines = text.split('## Node targets')[1].strip().splitlines()
+    assert [line.rsplit(', ', 1)[1] for line in lines] == verdicts
+    assert f'{rate_out:.1f} of 30.0 Hz' in lines[0]
