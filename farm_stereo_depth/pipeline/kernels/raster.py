@@ -85,26 +85,30 @@ def corner_indices(keys: NDArray[np.int64], wanted: NDArray[np.int64],
     Returns False, with ``out`` partly written, when one of ``wanted`` is not among ``keys``.
     """
     bits = _table_bits(keys.shape[0])
-    mask = (1 << bits) - 1
     table_keys = np.empty(1 << bits, np.int64)
     table_index = np.full(1 << bits, -1, np.int64)
     for i in range(keys.shape[0]):
-        key = keys[i]
-        at = _slot(key, bits)
-        while table_index[at] >= 0 and table_keys[at] != key:
-            at = (at + 1) & mask
+        at = _probe(table_keys, table_index, keys[i], bits)
         if table_index[at] < 0:
-            table_keys[at] = key
+            table_keys[at] = keys[i]
             table_index[at] = i
     for k in range(wanted.shape[0]):
-        key = wanted[k]
-        at = _slot(key, bits)
-        while table_index[at] >= 0 and table_keys[at] != key:
-            at = (at + 1) & mask
+        at = _probe(table_keys, table_index, wanted[k], bits)
         if table_index[at] < 0:
             return False
         out[k] = table_index[at]
     return True
+
+
+@compiled
+def _probe(table_keys: NDArray[np.int64], table_index: NDArray[np.int64],
+           key: int | np.int64, bits: int) -> np.int64:
+    """Slot of ``key`` in the open-addressing table, or the free slot where it would go."""
+    mask = (1 << bits) - 1
+    at = _slot(key, bits)
+    while table_index[at] >= 0 and table_keys[at] != key:
+        at = (at + 1) & mask
+    return at
 
 
 @compiled
