@@ -47,14 +47,12 @@ from numpy.typing import NDArray
 
 from . import kernels
 from .descriptor import BOXES, PAD_PX
-from .kernels.match import inverse_norms
+from .kernels.match import FLAT_NORM_SQ, inverse_norms
 from .workspace import Workspace
 
 __all__ = ['CoarseImage', 'ForwardSearch', 'backward_best', 'coarse_image',
            'forward_search', 'with_norms']
 
-#: Centred squared norm below which a neighbourhood counts as flat (no direction: score 0).
-_FLAT_NORM_SQ = 1e-6
 
 
 @dataclass(frozen=True)
@@ -98,7 +96,7 @@ class CoarseImage:
         vectors = self.vectors_at(xs, ys)
         vectors -= vectors.mean(axis=1, keepdims=True)
         squared = np.einsum('ij,ij->i', vectors, vectors)
-        inv = np.where(squared > _FLAT_NORM_SQ, 1.0 / np.sqrt(np.maximum(squared, 1e-30)), 0.0)
+        inv = np.where(squared > FLAT_NORM_SQ, 1.0 / np.sqrt(np.maximum(squared, 1e-30)), 0.0)
         vectors *= inv.astype(np.float32)[:, None]
         return vectors
 
@@ -174,8 +172,8 @@ def _costs(image: CoarseImage, xs: NDArray[np.int64], ys: NDArray[np.int64],
     total *= total
     total *= np.float32(1.0 / len(BOXES))
     squares -= total
-    flat = squares <= _FLAT_NORM_SQ
-    np.maximum(squares, _FLAT_NORM_SQ, out=squares)
+    flat = squares <= FLAT_NORM_SQ
+    np.maximum(squares, FLAT_NORM_SQ, out=squares)
     np.sqrt(squares, out=squares)
     costs = np.divide(dot_sum[:, 0], squares, out=squares)
     np.putmask(costs, flat, np.float32(0.0))  # a flat candidate has no direction: score 0

@@ -20,6 +20,8 @@ import cv2
 import numpy as np
 from numpy.typing import NDArray
 
+from .kernels.match import FLAT_STD, PAD_PX
+
 __all__ = ['BOXES', 'PAD_PX', 'BoxMaps', 'box_maps', 'dense_descriptors', 'descriptors_at',
            'normalize', 'valid_support']
 
@@ -34,10 +36,6 @@ BOXES = (
     (-2, 1, 2, 2),   # v7, bottom left
     (-2, -1, 2, 3),  # v8, left middle
 )
-#: Margin in px that a point needs on every side for its neighbourhood.
-PAD_PX = 2
-#: Standard deviation (grey levels) below which a channel counts as flat when normalizing.
-_FLAT_STD = 0.5
 
 
 @dataclass(frozen=True)
@@ -114,4 +112,4 @@ def normalize(descriptors: NDArray[np.float32]) -> NDArray[np.float32]:
     mean = descriptors.mean(axis=-2, keepdims=True)
     centred = descriptors - mean
     std = np.sqrt((centred * centred).mean(axis=-2, keepdims=True))
-    return np.asarray(centred / np.maximum(std, _FLAT_STD), np.float32)
+    return np.asarray(centred / np.maximum(std, FLAT_STD), np.float32)

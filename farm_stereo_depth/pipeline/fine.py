@@ -29,13 +29,12 @@ from numpy.lib.stride_tricks import as_strided
 from numpy.typing import NDArray
 
 from .descriptor import BOXES, PAD_PX
+from .kernels.match import FLAT_STD
 
 __all__ = ['FineImage', 'fine_costs', 'fine_descriptors', 'fine_image']
 
 #: Channels of the descriptor (R, G, B, S, V).
 CHANNELS = 5
-#: Standard deviation (grey levels) below which a channel counts as flat when normalizing.
-_FLAT_STD = 0.5
 
 
 @dataclass(frozen=True)
@@ -123,7 +122,7 @@ def fine_descriptors(image: FineImage, xs: NDArray[np.int64], ys: NDArray[np.int
             var = np.einsum('kcp,kcp->cp', desc, desc)
             var *= 1.0 / len(BOXES)
             np.sqrt(var, out=var)
-            np.maximum(var, _FLAT_STD, out=var)
+            np.maximum(var, FLAT_STD, out=var)
             desc /= var
     return desc.reshape((len(BOXES), CHANNELS) + shape)
 

@@ -16,14 +16,21 @@ from numpy.typing import NDArray
 
 from .jit import compiled
 
-__all__ = ['NORMALIZATIONS', 'match_points_kernel']
+__all__ = ['FLAT_NORM_SQ', 'FLAT_STD', 'NORMALIZATIONS', 'PAD_PX', 'inverse_norms',
+           'match_points_kernel']
 
 #: Code of each descriptor normalization, as the kernel takes it.
 NORMALIZATIONS = {'none': 0, 'zero_mean': 1, 'zero_mean_unit': 2}
 
-_FLAT_NORM_SQ = 1e-6
-_FLAT_STD = 0.5
-_PAD = 2
+# The descriptor's constants live here, where the kernels read them, so that a change reaches
+# numba's cache of the compiled kernels (it does not see changes to other modules' globals);
+# the numpy steps import them from here.
+#: Margin in px that a point needs on every side for its 5x5 neighbourhood.
+PAD_PX = 2
+#: Centred squared norm below which a coarse descriptor counts as flat (no direction: score 0).
+FLAT_NORM_SQ = 1e-6
+#: Standard deviation (grey levels) below which a channel counts as flat when normalizing.
+FLAT_STD = 0.5
 
 
 @compiled
@@ -38,7 +45,7 @@ def _unit(maps: NDArray[np.float32], base: int, offsets: NDArray[np.int64],
     for k in range(8):
         out[k] -= mean
         squared += out[k] * out[k]
-    inv = 1.0 / math.sqrt(squared) if squared > _FLAT_NORM_SQ else 0.0
+    inv = 1.0 / math.sqrt(squared) if squared > FLAT_NORM_SQ else 0.0
     for k in range(8):
         out[k] *= inv
 
@@ -88,17 +95,17 @@ def inverse_norms(mean_u8: NDArray[np.uint8], guard: int,
         if c < 0 or c >= height:
             continue
         out = guard + c * width
-        if c < _PAD or c >= height - _PAD:
+        if c < PAD_PX or c >= height - PAD_PX:
             for x in range(width):
                 inv_norm[out + x] = 0.0
             continue
         up2 = (c - 2) % 4
         up1 = (c - 1) % 4
         down = (c + 1) % 4
-        for x in range(_PAD):
+        for x in range(PAD_PX):
             inv_norm[out + x] = 0.0
             inv_norm[out + width - 1 - x] = 0.0
-        for x in range(_PAD, width - _PAD):
+        for x in range(PAD_PX, width - PAD_PX):
             v1 = box[up2, 0, x - 2] * 0.25
             v2 = box[up2, 1, x - 1] * (1.0 / 6.0)
             v3 = box[up2, 0, x + 1] * 0.25
@@ -111,7 +118,7 @@ def inverse_norms(mean_u8: NDArray[np.uint8], guard: int,
             squares = (v1 * v1 + v2 * v2 + v3 * v3 + v4 * v4 + v5 * v5 + v6 * v6 + v7 * v7
                        + v8 * v8)
             centred = squares - total * total * 0.125
-            inv_norm[out + x] = 1.0 / math.sqrt(centred) if centred > _FLAT_NORM_SQ else 0.0
+            inv_norm[out + x] = 1.0 / math.sqrt(centred) if centred > FLAT_NORM_SQ else 0.0
 
 
 @compiled
@@ -152,7 +159,7 @@ def _boxes(rows: NDArray[np.uint8], first: int, y: int, c: int,
     """Return the 8 box means of channel ``c`` of the neighbourhood from column ``first`` on.
 
     Normalized as asked: 0 none, 1 zero mean, 2 zero mean and unit standard deviation (a flat
-    channel divided by :data:`_FLAT_STD` instead).
+    channel divided by :data:`FLAT_STD` instead).
     """
     t0, m0, b0 = _column(rows, y, first + c)
     t1, m1, b1 = _column(rows, y, first + 5 + c)
@@ -184,7 +191,7 @@ def _boxes(rows: NDArray[np.uint8], first: int, y: int, c: int,
     if normalization == 2:
         var = (v1 * v1 + v2 * v2 + v3 * v3 + v4 * v4 + v5 * v5 + v6 * v6 + v7 * v7
                + v8 * v8) / 8.0
-        scale = 1.0 / max(math.sqrt(var), _FLAT_STD)
+        scale = 1.0 / max(math.sqrt(var), FLAT_STD)
         v1 *= scale
         v2 *= scale
         v3 *= scale
@@ -216,7 +223,7 @@ def _fine(rows: NDArray[np.uint8], x: int, y: int, normalization: int,
 def _fine_cost(src: NDArray[np.float64], rows: NDArray[np.uint8], x: int, y: int,
                normalization: int) -> float:
     """Mean absolute difference of ``src`` (from :func:`_fine`) and the descriptor at (x, y)."""
-    if x < _PAD or x >= rows.shape[1] // 5 - _PAD:
+    if x < PAD_PX or x >= rows.shape[1] // 5 - PAD_PX:
         return np.inf
     first = (x - 2) * 5
     total = 0.0
@@ -275,7 +282,7 @@ def match_points_kernel(xs: NDArray[np.int64], ys: NDArray[np.int64],
         # Column j: right pixel x - d_high + j, disparity d_high - j.
         first_x = x - d_high
         _coarse_costs(unit, maps_r, inv_r, row + first_x, offsets, dot, costs)
-        for j in range(min(length, _PAD - first_x)):
+        for j in range(min(length, PAD_PX - first_x)):
             costs[j] = inf  # right pixels without a full neighbourhood
         # The two lowest local minima (a column not above its lower neighbour), best first.
         best_j = 0
@@ -355,7 +362,7 @@ def match_points_kernel(xs: NDArray[np.int64], ys: NDArray[np.int64],
             rx = int(np.rint(x - np.float32(d)))
             _unit(maps_r, row + rx, offsets, unit)
             # Column j: left pixel rx + d_low + j, which needs a full neighbourhood.
-            inside = min(length, width - _PAD - (rx + d_low))
+            inside = min(length, width - PAD_PX - (rx + d_low))
             back_j = -1
             if inside > 0:
                 _coarse_costs(unit, maps_l, inv_l, row + rx + d_low, offsets, dot,
