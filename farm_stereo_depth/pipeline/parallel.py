@@ -10,18 +10,67 @@ gain is gone, but nothing is lost either.
 
 The worker thread is made on first use and ended by :meth:`SideBySide.close` (or when the
 object is garbage-collected: the executor's thread then sees its owner gone and exits).
+
+Inside a pair of steps, :class:`Handoff` passes a value made on one thread to the other, and
+:class:`Shared` is a piece of work that whichever thread is free first does for both.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
-from typing import TypeVar
+import threading
+from typing import Generic, TypeVar
 
-__all__ = ['SideBySide']
+__all__ = ['Handoff', 'Shared', 'SideBySide']
 
 A = TypeVar('A')
 B = TypeVar('B')
+T = TypeVar('T')
+
+
+class Handoff(Generic[T]):
+    """A value one thread makes (:meth:`make`) and the other waits for (:meth:`get`).
+
+    :meth:`get` never waits forever: when making the value failed (the maker's error goes its
+    own way), it returns None.
+    """
+
+    def __init__(self) -> None:
+        self._done = threading.Event()
+        self._value: list[T] = []
+
+    def make(self, func: Callable[[], T]) -> T:
+        """Make the value with ``func``, hand it over and return it."""
+        try:
+            value = func()
+            self._value.append(value)
+            return value
+        finally:
+            self._done.set()
+
+    def get(self) -> T | None:
+        """Wait for the value; None if making it failed."""
+        self._done.wait()
+        return self._value[0] if self._value else None
+
+
+class Shared(Generic[T]):
+    """Work for both threads that the first one to call does; the other waits for its result.
+
+    When the work fails, the thread doing it gets the error and the waiting one None.
+    """
+
+    def __init__(self, func: Callable[[], T]) -> None:
+        self._func = func
+        self._claimed = threading.Lock()
+        self._result: Handoff[T] = Handoff()
+
+    def __call__(self) -> T | None:
+        """Do the work if no thread has started it; then return its result."""
+        if self._claimed.acquire(blocking=False):
+            return self._result.make(self._func)
+        return self._result.get()
 
 
 class SideBySide:

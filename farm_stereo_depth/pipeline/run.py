@@ -51,7 +51,7 @@ from .features import EdgePoints, Gradients, auto_canny, canny_points, gradients
 from .fine import FineImage, fine_descriptors, fine_image
 from .matching import DenseMatches, MatchImage, match_dense, match_image, match_points, with_norms
 from .mean_image import Channels, as_rgb, five_channels
-from .parallel import SideBySide
+from .parallel import Handoff, Shared, SideBySide
 from .params import PipelineParams
 from .refine import refine_disparity
 from .result import Matches, PipelineResult, Uniformity
@@ -189,43 +189,26 @@ class StereoPipeline:
         # The left image's inverse norms need its maps, made on the other thread: whichever
         # thread is free first once they are there computes them (the two threads' shares of
         # this step change with the scene: Canny's threshold search may take one try or four).
-        image_l: MatchImage | None = None
-        left_made = threading.Event()
-        norms_claimed = threading.Lock()
-        norms_done = threading.Event()
+        maps_l: Handoff[MatchImage | None] = Handoff()
 
-        def left_norms() -> None:
-            nonlocal image_l
-            if not norms_claimed.acquire(blocking=False):
-                return
-            try:
-                if image_l is not None:
-                    made = image_l
-                    image_l = timer.run('descriptor', lambda: with_norms(
-                        made, ch_l, workspace=self._workspace, name='left'))
-            finally:
-                norms_done.set()
+        def norms_of_left() -> MatchImage | None:
+            made = maps_l.get()
+            return None if made is None else timer.run('descriptor', lambda: with_norms(
+                made, ch_l, workspace=self._workspace, name='left'))
 
-        def left_points_and_norms() -> EdgePoints:
+        left_norms = Shared(norms_of_left)
+
+        def left_points_and_norms() -> tuple[EdgePoints, MatchImage | None]:
             points = timer.run('features', lambda: self._left_points(prep_l))
-            left_made.wait()
-            left_norms()
-            norms_done.wait()
-            return points
+            return points, left_norms()
 
-        def views() -> MatchImage | None:
-            nonlocal image_l
-            try:
-                image_l = view(prep_l, 'left', norms=False)
-            finally:
-                left_made.set()
+        def views() -> tuple[MatchImage | None, MatchImage | None]:
+            maps_l.make(lambda: view(prep_l, 'left', norms=False))
             image = view(prep_r, 'right')
-            left_norms()
-            norms_done.wait()
-            return image
+            return image, left_norms()
 
         if self._side_by_side.threads > 1:
-            pts_l, image_r = both(left_points_and_norms, views)
+            (pts_l, image_l), (image_r, _) = both(left_points_and_norms, views)
         else:
             pts_l = timer.run('features', lambda: self._left_points(prep_l))
             image_l, image_r = view(prep_l, 'left'), view(prep_r, 'right')
@@ -264,46 +247,46 @@ class StereoPipeline:
 
         # With two threads, the distance limit of the dense map (which needs where the kept
         # matches are, as the triangulation does) is found on the other thread meanwhile.
-        kept_ready = threading.Event()
-        kept_xy: list[NDArray[np.float32]] = []
-        far_done = threading.Event()
-        far_mask: list[NDArray[np.bool_]] = []
+        filtered_matches: Handoff[_Filtered] = Handoff()
+        far_mask: Handoff[NDArray[np.bool_] | None] = Handoff()
+
+        def energy_filter() -> _Filtered:
+            p = None
+            kept = np.ones(initial_count, bool)
+            if filtered:
+                right_xy = left_xy - np.stack([disparity, np.zeros_like(disparity)], axis=1)
+                p = timer.run('energy_filter', lambda: energy(
+                    left_xy, right_xy, radius_px=params.energy_radius_px))
+                kept = p >= params.energy_min_ratio
+            return p, kept, left_xy[kept]
 
         def filter_and_plan(
                 far: Callable[[], NDArray[np.bool_]] | None = None) -> tuple[
                     NDArray[np.float64] | None, NDArray[np.bool_], DensePlan | None]:
-            p = None
-            kept = np.ones(initial_count, bool)
-            try:
-                if filtered:
-                    right_xy = left_xy - np.stack([disparity, np.zeros_like(disparity)], axis=1)
-                    p = timer.run('energy_filter', lambda: energy(
-                        left_xy, right_xy, radius_px=params.energy_radius_px))
-                    kept = p >= params.energy_min_ratio
-                kept_xy.append(left_xy[kept])
-            finally:
-                kept_ready.set()
+            p, kept, xy = filtered_matches.make(energy_filter)
             # The triangulation needs only where the kept matches are, not their disparities.
             plan = timer.run('dense_map', lambda: plan_dense(
-                kept_xy[0], width=width, height=height,
+                xy, width=width, height=height,
                 max_distance_px=params.dense_max_distance_px, downscale=params.dense_downscale,
                 max_edge_px=params.dense_max_edge_px, far=far)) if planned else None
             return p, kept, plan
 
-        def find_far() -> None:
-            kept_ready.wait()
-            if planned and kept_xy:
-                far_mask.append(timer.run('dense_map', lambda: far_from(
-                    kept_xy[0], width=width, height=height,
-                    max_distance_px=params.dense_max_distance_px)))
+        def far_of(xy: NDArray[np.float32]) -> NDArray[np.bool_]:
+            return timer.run('dense_map', lambda: far_from(
+                xy, width=width, height=height, max_distance_px=params.dense_max_distance_px))
+
+        def find_far() -> NDArray[np.bool_] | None:
+            made = filtered_matches.get()
+            return far_of(made[2]) if planned and made is not None else None
 
         def found_far() -> NDArray[np.bool_]:
-            far_done.wait()
-            if far_mask:
-                return far_mask[0]
+            mask = far_mask.get()
+            if mask is not None:
+                return mask
             # The other thread failed (its error follows): find it here.
-            return far_from(kept_xy[0], width=width, height=height,
-                            max_distance_px=params.dense_max_distance_px)
+            made = filtered_matches.get()
+            assert made is not None  # made on this thread before the triangulation
+            return far_of(made[2])
 
         def found_right() -> EdgePoints:
             if pts_r is not None:
@@ -315,13 +298,10 @@ class StereoPipeline:
 
         right_candidates: EdgePoints | None = None
 
-        def refine_far_and_right() -> NDArray[np.float32]:
+        def far_refine_and_right() -> NDArray[np.float32]:
             nonlocal right_candidates
-            try:
-                refined_all = refine(left_xy, disparity)
-                find_far()
-            finally:
-                far_done.set()
+            far_mask.make(find_far)  # as soon as the energy filter is done
+            refined_all = refine(left_xy, disparity)
             if pts_r is None:
                 right_candidates = timer.run('features', lambda: self._right_candidates(
                     prep_r, pts_l))
@@ -329,10 +309,10 @@ class StereoPipeline:
 
         if refined and self._side_by_side.threads > 1:
             # Each match is refined on its own: all of them on the worker, next to the energy
-            # filter and the triangulation, and the kept ones taken afterwards; then the dense
-            # map's distance limit and the right image's Canny points.
+            # filter and the triangulation, and the kept ones taken afterwards; the worker also
+            # finds the dense map's distance limit and the right image's Canny points.
             (p, kept, plan), refined_all = self._side_by_side.both(
-                lambda: filter_and_plan(found_far), refine_far_and_right)
+                lambda: filter_and_plan(found_far), far_refine_and_right)
             new_disparity = refined_all[kept]
         else:
             p, kept, plan = filter_and_plan()
@@ -519,6 +499,8 @@ class StereoPipeline:
 
 _Initial = tuple[NDArray[np.float32], NDArray[np.float32], NDArray[np.float32],
                  NDArray[np.float32], 'NDArray[np.float32] | None']
+#: The energy filter's P (None when it is off), which initial matches it kept, and where.
+_Filtered = tuple['NDArray[np.float64] | None', NDArray[np.bool_], NDArray[np.float32]]
 #: One image after steps 1 and 2a: its channels, smoothed mean and Sobel derivatives.
 _Prepared = tuple[Channels, NDArray[np.uint8], Gradients]
 

@@ -17,7 +17,7 @@ from farm_stereo_depth.pipeline.descriptor import BOXES, box_maps, descriptors_a
 from farm_stereo_depth.pipeline.features import _canny, gradients, smooth
 from farm_stereo_depth.pipeline.fine import fine_costs, fine_descriptors, fine_image
 from farm_stereo_depth.pipeline.mean_image import five_channels
-from farm_stereo_depth.pipeline.parallel import SideBySide
+from farm_stereo_depth.pipeline.parallel import Handoff, Shared, SideBySide
 from farm_stereo_depth.pipeline.refine import refine_disparity
 from farm_stereo_depth.pipeline.workspace import Workspace
 
@@ -265,3 +265,60 @@ def test_small_images_and_ranges_wider_than_the_image_do_not_fail(method, size):
         result = compute_depth(left, right, cal, params)
         assert result.depth_m.shape == size
         assert np.all(np.isnan(result.depth_m) | (result.depth_m > 0))
+
+
+def test_a_handoff_passes_a_value_between_threads_and_never_hangs_on_a_failure():
+    runner = SideBySide(2)
+    try:
+        handoff = Handoff()
+        got, made = runner.both(handoff.get, lambda: handoff.make(lambda: 42))
+        assert (got, made) == (42, 42)
+        failed = Handoff()
+
+        def fail():
+            raise ValueError('no value')
+
+        with pytest.raises(ValueError, match='no value'):
+            runner.both(failed.get, lambda: failed.make(fail))
+        assert failed.get() is None  # the waiting side got None, at once
+    finally:
+        runner.close()
+
+
+def test_shared_work_runs_once_for_both_threads():
+    runner = SideBySide(2)
+    calls = []
+
+    def work():
+        calls.append(1)
+        return 'done'
+
+    try:
+        shared = Shared(work)
+        assert runner.both(shared, shared) == ('done', 'done')
+        assert calls == [1]
+
+        def fail():
+            raise RuntimeError('broken')
+
+        broken = Shared(fail)
+        with pytest.raises(RuntimeError, match='broken'):
+            broken()
+        assert broken() is None  # a later caller waits for nothing and gets None
+    finally:
+        runner.close()
+
+
+@pytest.mark.parametrize('stage', ['energy', 'refine'])
+def test_an_error_on_either_thread_of_the_last_steps_is_raised_not_hung(plane_pair, monkeypatch,
+                                                                         stage):
+    import farm_stereo_depth.pipeline.run as run
+
+    def broken(*args, **kwargs):
+        raise RuntimeError(f'{stage} broke')
+
+    monkeypatch.setattr(run, 'energy' if stage == 'energy' else 'refine_disparity', broken)
+    pair = plane_pair(seed=3)
+    with StereoPipeline(PipelineParams(), threads=2) as pipeline:
+        with pytest.raises(RuntimeError, match=f'{stage} broke'):
+            pipeline.process(pair.left, pair.right, pair.calibration)
