@@ -57,7 +57,6 @@ from typing import Any, cast
 import cv2
 import numpy as np
 from numpy.typing import NDArray
-from scipy.spatial import Delaunay, QhullError
 
 from . import kernels
 from .kernels.raster import (
@@ -100,6 +99,9 @@ def triangulate(points: NDArray[np.floating], *, width: int, height: int) -> NDA
     index = _key_indices(xy.view(np.int64).ravel(),
                          np.ascontiguousarray(corners).view(np.int64).reshape(-1))
     if index is None:
+        # Rare (a corner OpenCV moved); scipy.spatial is imported only then (0.4 s).
+        from scipy.spatial import Delaunay, QhullError
+
         try:
             return np.asarray(Delaunay(xy.astype(np.float64)).simplices, np.int64)
         except QhullError:

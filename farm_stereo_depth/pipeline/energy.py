@@ -9,33 +9,25 @@ neighbours. A match is kept when ``P >= P_min``.
 Speed (this project's 2-core VM, c = 6 px, min of 10 runs on 4 frames of the sample farm drive,
 ~4600 matches each): the compiled kernel (:mod:`.kernels.energy`, used when the kernels are on)
 bucket-sorts the points into a grid of cells of width c and tests each pair of points of the
-same or neighbouring cells once: ~0.4 ms (~0.35 ms for the first 4000 matches), where the k-d
-trees take ~3.5 ms, with the same values (the same test, d^2 <= c^2 in float64).
+same or neighbouring cells once: ~0.4 ms (~0.35 ms for the first 4000 matches), with the
+same values as the numpy version (the same test, d^2 <= c^2 in float64).
 
-The numpy version, the reference and the fallback: both neighbour searches are k-d trees built
-without balancing (~0.4 ms instead of ~0.8 ms for 4000 points); ``m_c`` is read off the left
-pairs. ~3.2 ms for the 4158 matches of a farm scene where the first version took ~3.9 ms, with
-the same values.
+The numpy version, the reference and the fallback: both neighbour searches are
+:func:`.neighbours.pairs_within` (cells too, vectorized: ~2.8 ms for 4000 points on the AMD
+EPYC VM, where scipy's k-d tree took ~2.0 ms but its import 0.4 s of a node's start); ``m_c``
+is read off the left pairs.
 """
 
 from __future__ import annotations
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.spatial import cKDTree
 
 from . import kernels
 from .kernels.energy import energy_kernel
+from .neighbours import pairs_within
 
 __all__ = ['energy']
-
-
-def _pairs(xy: NDArray[np.floating], radius_px: float) -> NDArray[np.int64]:
-    # A tree built for one query: skipping the balancing and compaction halves its build time
-    # (~0.4 ms instead of ~0.8 ms for 4000 points); the pairs are the same.
-    tree = cKDTree(xy, balanced_tree=False, compact_nodes=False)
-    pairs = tree.query_pairs(radius_px, output_type='ndarray')
-    return np.asarray(pairs, np.int64).reshape(-1, 2)
 
 
 def _neighbour_counts(pairs: NDArray[np.int64], n: int) -> NDArray[np.int64]:
@@ -55,15 +47,15 @@ def energy(left_xy: NDArray[np.floating], right_xy: NDArray[np.floating], *,
 
 def _energy_numpy(left_xy: NDArray[np.floating], right_xy: NDArray[np.floating],
                   radius_px: float) -> NDArray[np.float64]:
-    """:func:`energy` by k-d trees, the reference; at least one match."""
+    """:func:`energy` in numpy, the reference; at least one match."""
     n = left_xy.shape[0]
     right = np.asarray(right_xy, np.float64)
-    pairs_left = _pairs(left_xy, radius_px)
-    pairs_right = _pairs(right, radius_px)
+    pairs_left = pairs_within(left_xy, radius_px)
+    pairs_right = pairs_within(right, radius_px)
     size_left = _neighbour_counts(pairs_left, n)
     size_right = _neighbour_counts(pairs_right, n)
     # m_c: the left pairs whose right points are within the radius too (the same test as the
-    # tree's, d^2 <= r^2 in float64), instead of sorting and intersecting both pair lists.
+    # pairs', d^2 <= r^2 in float64), instead of sorting and intersecting both pair lists.
     offset = right[pairs_left[:, 0]] - right[pairs_left[:, 1]]
     close = np.einsum('ij,ij->i', offset, offset) <= radius_px * radius_px
     common = _neighbour_counts(pairs_left[close], n)
@@ -79,7 +71,7 @@ def _energy_compiled(left_xy: NDArray[np.floating], right_xy: NDArray[np.floatin
         msg = f'the points must be two (M, 2) arrays, not {left.shape} and {right.shape}'
         raise ValueError(msg)
     if not (np.isfinite(left).all() and np.isfinite(right).all()):
-        msg = 'data must be finite, check for nan or inf values'  # as the k-d tree says
+        msg = 'data must be finite, check for nan or inf values'  # as the numpy version says
         raise ValueError(msg)
     out = np.empty(left.shape[0], np.float64)
     energy_kernel(left, right, float(radius_px), out)

@@ -40,7 +40,6 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.spatial import cKDTree
 
 from . import kernels
 from .boxbits import REACH_PX, hamming
@@ -53,6 +52,7 @@ from .kernels.support import (
     extend_prior,
     match_rows,
 )
+from .neighbours import pairs_within
 
 __all__ = ['SupportPlan', 'SupportPrior', 'consistent', 'match_support', 'plan_support',
            'support_prior']
@@ -97,10 +97,7 @@ def consistent(xy: NDArray[np.floating], disparity_px: NDArray[np.floating], *,
         consistent_support(points, values, float(radius_px), float(tolerance_px), float(slope),
                            int(needed), keep)
         return keep
-    # The tree proposes pairs a little beyond the radius; the test itself is the kernel's.
-    tree = cKDTree(points, balanced_tree=False, compact_nodes=False)
-    pairs = np.asarray(tree.query_pairs(radius_px * (1 + 1e-9) + 1e-9, output_type='ndarray'),
-                       np.int64).reshape(-1, 2)
+    pairs = pairs_within(points, radius_px)
     delta = points[pairs[:, 0]] - points[pairs[:, 1]]
     distance_sq = delta[:, 0] * delta[:, 0] + delta[:, 1] * delta[:, 1]
     agree = ((distance_sq <= radius_px * radius_px)

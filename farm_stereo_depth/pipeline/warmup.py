@@ -183,6 +183,12 @@ class KernelLoader:
     kernels load here at once (0.2-1.5 s). The owner calls :meth:`swap_in` between two frames; it
     resumes the kernels once they are loaded. :meth:`stop` ends the child and the thread.
 
+    Loading in this process holds the interpreter lock for most of its second, so it waits
+    until the owner's first frame is done (:meth:`frame_done`), or ``first_frame_wait_s`` has
+    passed without one: a node's first depth then costs what one numpy frame costs, instead of
+    sharing the lock with the load (on the AMD EPYC VM the first depth came 1.1 s after the
+    node was ready with the load beside it).
+
     Parameters
     ----------
     params : PipelineParams, optional
@@ -190,12 +196,17 @@ class KernelLoader:
     child : bool
         Compile in a child process first (True); False compiles on the background thread of
         this process, which then holds the interpreter lock for much of the compile.
+    first_frame_wait_s : float
+        Longest wait for the first frame before loading, s (0: load at once).
 
     """
 
-    def __init__(self, params: PipelineParams | None = None, *, child: bool = True) -> None:
+    def __init__(self, params: PipelineParams | None = None, *, child: bool = True,
+                 first_frame_wait_s: float = 0.0) -> None:
         self._params = params
         self._child_enabled = child
+        self._first_frame_wait_s = max(0.0, float(first_frame_wait_s))
+        self._first_frame = threading.Event()
         self._lock = threading.Lock()
         self._child: subprocess.Popen[bytes] | None = None
         self._stopping = threading.Event()
@@ -221,6 +232,12 @@ class KernelLoader:
         try:
             if self._child_enabled and not marked():
                 self._compile_in_child()
+            deadline = time.monotonic() + self._first_frame_wait_s
+            while not (self._first_frame.is_set() or self._stopping.is_set()):
+                left_s = deadline - time.monotonic()
+                if left_s <= 0:
+                    break
+                self._first_frame.wait(min(left_s, 0.1))
             if self._stopping.is_set():
                 return
             self._load_s = warm_up_methods(params=self._params, stop=self._stopping)
@@ -254,6 +271,10 @@ class KernelLoader:
             lines = stderr.decode(errors='replace').strip().splitlines()
             self._error = (f'compile process exited {self._child.returncode}: '
                            f'{lines[-1] if lines else "no message"}')
+
+    def frame_done(self) -> None:
+        """Tell the loader that a frame was done (any thread; cheap): it may load now."""
+        self._first_frame.set()
 
     def swap_in(self) -> bool:
         """Resume the compiled kernels if they are loaded; True the one time that happens.

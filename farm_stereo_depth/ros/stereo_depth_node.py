@@ -99,6 +99,9 @@ _HOLD_CHECK_PERIOD_S = 0.05
 #: back for some frames; 8 pairs of 640x480 rgb8 are 15 MB).
 _HELD_PAIRS = 8
 _LISTENERS_CHECK_PERIOD_S = 0.25
+#: The kernels load after the first pair is done (so that it does not share the interpreter
+#: lock with the load), or after this long without one, s.
+_KERNEL_LOAD_WAIT_S = 3.0
 
 
 class _Pair(NamedTuple):
@@ -238,7 +241,8 @@ class _StereoDepth:
                                              clock=Clock(clock_type=ClockType.STEADY_TIME))
         # The pipeline answers at once on numpy; the compiled kernels take over when loaded.
         if self._kernels is None:
-            self._kernels = KernelLoader(self._pipeline_params)
+            self._kernels = KernelLoader(self._pipeline_params,
+                                         first_frame_wait_s=_KERNEL_LOAD_WAIT_S)
             self._kernels.start()
         self._worker = threading.Thread(target=self._run_worker, name='stereo_depth_worker')
         self._worker.start()
@@ -791,6 +795,7 @@ class _StereoDepth:
                                         throttle_duration_sec=_WARN_THROTTLE_S)
             finally:
                 self._stats.end_job()
+                self._kernels.frame_done()
 
     def _model(self, side: int, info: Any) -> CameraModel:
         """Return the camera model of ``info``, built once per CameraInfo (worker thread)."""

@@ -35,3 +35,46 @@ def test_a_kernel_module_imported_after_the_first_kernel_call_is_compiled_too():
     assert done.returncode == 0, done.stderr[-2000:]
     made, total = (int(n) for n in done.stdout.split())
     assert made == total == 4
+
+
+# The loader waits for the owner's first frame before it loads (the load holds the interpreter
+# lock for most of a second, which the first frame would otherwise share).
+_LOADER_WAITS = """
+import time
+from farm_stereo_depth.pipeline import kernels
+from farm_stereo_depth.pipeline.warmup import KernelLoader
+loader = KernelLoader(child=False, first_frame_wait_s=600.0)
+loader.start()
+assert kernels.deferred()
+time.sleep(1.5)
+before = loader.status().state
+loader.frame_done()
+loaded = loader.wait(600.0)
+swapped = loader.swap_in()
+print(before, loaded, swapped, kernels.deferred())
+loader.stop()
+"""
+
+_LOADER_WITHOUT_FRAMES = """
+from farm_stereo_depth.pipeline.warmup import KernelLoader
+loader = KernelLoader(child=False, first_frame_wait_s=0.5)
+loader.start()
+print(loader.wait(600.0))
+loader.stop()
+"""
+
+
+@needs_kernels
+def test_the_loader_waits_for_the_first_frame_then_loads():
+    done = subprocess.run([sys.executable, '-c', _LOADER_WAITS], capture_output=True, text=True,
+                          timeout=900, check=False)
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert done.stdout.split() == ['loading', 'True', 'True', 'False']
+
+
+@needs_kernels
+def test_without_a_frame_the_loader_loads_after_its_wait():
+    done = subprocess.run([sys.executable, '-c', _LOADER_WITHOUT_FRAMES], capture_output=True,
+                          text=True, timeout=900, check=False)
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert done.stdout.split() == ['True']
