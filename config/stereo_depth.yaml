@@ -245,6 +245,11 @@
     # an obstacle's face is sought among points whose disparities differ by less than this
     # (ranges within Z^2 * this / (f B), at least 0.3 m), px [0.05 .. 10]
     obstacle_disparity_bin_px: 0.5
+    # the points of an obstacle's face span at least this many rows of the depth map (and
+    # obstacle_min_height_m): a dense map smears one feature over the rows of its matching
+    # window, which far ahead stands up like a face (the support map's window is 15 px; 0: off),
+    # px [0 .. 200]
+    obstacle_min_face_px: 15.0
     # cell size of the occupancy grid, m [0.02 .. 5]
     road_grid_cell_m: 0.1
     # width of the occupancy grid across the road, centred on the camera, m [1 .. 200]

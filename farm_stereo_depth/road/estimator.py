@@ -306,7 +306,8 @@ class RoadEstimator:
                          min_kept_m=0.5 * p.obstacle_min_height_m)
         points = point_pass(depth, spec, self._buffers)
         cells = find_obstacle_cells(points, grid=grid, test=FaceTest(
-            min_height_m=p.obstacle_min_height_m, max_base_m=p.obstacle_max_base_m))
+            min_height_m=p.obstacle_min_height_m, max_base_m=p.obstacle_max_base_m,
+            min_face_px=p.obstacle_min_face_px, fy_px=calibration.fy_px))
         found, members = measure_obstacles(cells, points, stride_px=p.road_sample_stride_px,
                                            focal_px=calibration.fx_px,
                                            min_pixels=p.obstacle_min_pixels)

@@ -78,6 +78,11 @@ class RoadParams:
     obstacle_disparity_bin_px: float = param_field(
         0.5, "an obstacle's face is sought among points whose disparities differ by less than "
         'this (ranges within Z^2 * this / (f B), at least 0.3 m), px', low=0.05, high=10.0)
+    obstacle_min_face_px: float = param_field(
+        15.0, "the points of an obstacle's face span at least this many rows of the depth map "
+        '(and obstacle_min_height_m): a dense map smears one feature over the rows of its '
+        "matching window, which far ahead stands up like a face (the support map's window is "
+        '15 px; 0: off), px', low=0.0, high=200.0)
     road_grid_cell_m: float = param_field(0.1, 'cell size of the occupancy grid, m', low=0.02,
                                      high=5.0)
     road_grid_width_m: float = param_field(

@@ -135,3 +135,29 @@ def test_range_bins_grow_with_range():
     assert np.ptp(far) == pytest.approx(far.mean() ** 2 * 0.5 / 84.0, rel=0.15)
     shifted = grid.range_bin(ranges, shifted=True)
     assert ((shifted - bins) >= 0).all() and ((shifted - bins) <= 1).all()
+
+
+def _rows_at_depth(depth, column, depth_m):
+    """Return the row of ``column`` whose depth is nearest ``depth_m``."""
+    values = depth[:, column]
+    return int(np.nanargmin(np.abs(values - depth_m)))
+
+
+def test_a_smear_as_tall_as_the_matching_window_is_no_obstacle():
+    # 14 m ahead, a window's smear: 16 rows above one road row take its depth, a face of
+    # 16 * 14 / 700 = 0.32 m, over the 0.25 m height; its points (every second row) span 14
+    # rows, fewer than the 15 px window.
+    depth = depth_map(Road())
+    bottom = _rows_at_depth(depth, 320, 14.0)
+    smeared = depth.copy()
+    smeared[bottom - 16:bottom, 280:360] = depth[bottom, 280:360]
+    assert estimate_road(smeared, CALIBRATION).obstacles == ()
+    # The same smear with the rows' test off is found: the test above is what keeps it out.
+    off = RoadParams(obstacle_min_face_px=0.0)
+    assert len(estimate_road(smeared, CALIBRATION, off).obstacles) == 1
+    # A real box as low, half as far, spans 32 rows and is found.
+    box = Box(7.0, 0.0, 1.0, 0.5, 0.32)
+    assert len(estimate_road(depth_map(Road(boxes=(box,))), CALIBRATION).obstacles) == 1
+    # And at 14 m a box taller than the window is found too.
+    far = Box(14.0, 0.0, 1.0, 0.5, 0.45)
+    assert len(estimate_road(depth_map(Road(boxes=(far,))), CALIBRATION).obstacles) == 1
