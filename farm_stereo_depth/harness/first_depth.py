@@ -3,7 +3,10 @@
 Starts the node's console script as ``ros2 run`` does and, from the moment it is started,
 publishes 640x480 pairs with their CameraInfo at ``rate_hz`` for ``duration_s``. Reports:
 
-- the time from the start of the process to the first depth received;
+- the time from the start of the process to the first depth received, and to the moment the
+  probe's depth subscription saw the node's publisher (the node up, and the two processes'
+  DDS discovery done: with ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` that often waits for the
+  probe's next participant announcement, up to Fast DDS's 3 s period);
 - when the compiled kernels took over (the node's log line), and how;
 - pairs published, received and processed by the node, and the depth images received.
 
@@ -57,6 +60,8 @@ def run_first_depth(*, cold: bool, rate_hz: float = 10.0, duration_s: float = 20
         probe = NodeProbe(namespace, hardware_id)
         probe.feeder.pair_infos = infos
         first_depth_s = float('nan')
+        seen_s = float('nan')
+        depth_topic = f'{namespace}/depth'
         sent = 0
         try:
             period = 1.0 / rate_hz
@@ -71,6 +76,8 @@ def run_first_depth(*, cold: bool, rate_hz: float = 10.0, duration_s: float = 20
                     sent += 1
                     next_s += period
                 probe.spin_for(max(0.0, min(next_s - time.monotonic(), 0.02)))
+                if seen_s != seen_s and probe.feeder.count_publishers(depth_topic):
+                    seen_s = time.monotonic() - start
                 if first_depth_s != first_depth_s and probe.output_counts['depth']:
                     first_depth_s = time.monotonic() - start
             probe.spin_for(2.0)
@@ -83,6 +90,8 @@ def run_first_depth(*, cold: bool, rate_hz: float = 10.0, duration_s: float = 20
     swapped = re.search(r'compiled kernels in use: (.*?); (\d+) pairs ran on numpy', log)
     return {
         'kernel cache': 'empty (cold)' if cold else 'as installed',
+        'discovery range': os.environ.get('ROS_AUTOMATIC_DISCOVERY_RANGE', 'SUBNET'),
+        "node's depth publisher seen after start (s)": seen_s,
         'first depth after start (s)': first_depth_s,
         'kernels': swapped.group(1) if swapped else 'not in use yet (still loading)',
         'pairs on numpy before the kernels': float(swapped.group(2)) if swapped else

@@ -137,15 +137,18 @@ def box_bits_kernel(sums: NDArray[np.int16], pad: int, table: NDArray[np.int64],
             # that may be negative costs a wrap-around check per element).
             line_a = sums[y + pad + dy[a], pad + dx[a]:pad + dx[a] + width]
             target = planes[b // 16]
-            shift = np.uint16(b % 16)
+            bit = np.uint16(1 << (b % 16))
             if table[b, 1] < 0:
-                for x in range(width):
-                    target[x] |= np.uint16(line_a[x] > mean[x]) << shift
+                line_c = mean
             else:
                 c = table[b, 1]
                 line_c = sums[y + pad + dy[c], pad + dx[c]:pad + dx[c] + width]
-                for x in range(width):
-                    target[x] |= np.uint16(line_a[x] > line_c[x]) << shift
+            # a > c exactly when c - a is negative (both at most 2295 in size: no
+            # overflow): its sign, spread over 16 bits, masks the bit. In int16 throughout,
+            # 16 pixels a vector instruction; the compare and select took 2.4 times as long.
+            for x in range(width):
+                difference = np.int16(line_c[x] - line_a[x])
+                target[x] |= np.uint16(difference >> np.int16(15)) & bit
         words = out[y]
         for x in range(width):
             words[x] = (np.uint64(planes[0, x]) | (np.uint64(planes[1, x]) << np.uint64(16))
