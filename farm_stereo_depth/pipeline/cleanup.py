@@ -37,7 +37,14 @@ import numpy as np
 from numpy.typing import NDArray
 
 from . import kernels
-from .kernels.cleanup import cut_occlusions, fill_lines, smooth_columns, smooth_rows
+from .kernels.cleanup import (
+    cut_occlusions,
+    fill_lines,
+    smooth_columns,
+    smooth_rows,
+    speckle_fixed,
+    speckle_unknown,
+)
 
 __all__ = ['FILL_TOLERANCE_PX', 'SMOOTH_TOLERANCE_PX', 'clean', 'cut_occluded', 'fill_gaps',
            'remove_speckles', 'smooth_disparity']
@@ -67,12 +74,20 @@ def remove_speckles(disparity_px: NDArray[np.float32], *, max_size_px: int) -> N
     """
     if max_size_px <= 0:
         return
+    step = int(round(16 * SPECKLE_STEP_PX))
+    if kernels.enabled():
+        # The same conversions in one pass each (the numpy ones took 2 of the step's 6 ms).
+        fixed = np.empty(disparity_px.shape, np.int16)
+        speckle_fixed(disparity_px, fixed)
+        cv2.filterSpeckles(fixed, -1, int(max_size_px), step)
+        speckle_unknown(fixed, disparity_px)
+        return
     unknown = np.isnan(disparity_px)
     # -1 marks the unknown pixels (disparities are >= 0).
-    fixed = np.where(unknown, np.float32(-1.0), disparity_px * np.float32(16.0) + np.float32(
+    values = np.where(unknown, np.float32(-1.0), disparity_px * np.float32(16.0) + np.float32(
         0.5))
-    fixed = np.floor(fixed, out=fixed).astype(np.int16)
-    cv2.filterSpeckles(fixed, -1, int(max_size_px), int(round(16 * SPECKLE_STEP_PX)))
+    fixed = np.floor(values, out=values).astype(np.int16)
+    cv2.filterSpeckles(fixed, -1, int(max_size_px), step)
     np.copyto(disparity_px, np.float32(np.nan), where=fixed < 0)
 
 

@@ -249,6 +249,23 @@ def test_speckles_go_and_segments_stay():
     assert np.isnan(disparity[0:4, 0:4]).all()
 
 
+@needs_kernels
+def test_compiled_speckle_conversions_equal_numpy(monkeypatch):
+    rng = np.random.default_rng(14)
+    # Pieces at several depths, fine noise (values on both sides of a 1/16 px step), holes.
+    disparity = (rng.integers(5, 60, (12, 16)).astype(np.float32).repeat(8, 0).repeat(8, 1)
+                 + rng.normal(0, 0.6, (96, 128))).astype(np.float32)
+    disparity[rng.random(disparity.shape) < 0.2] = np.nan
+    disparity[0, :4] = [0.0, 1.0 / 32, 31.0 / 32, 1023.97]
+    for size in (0, 5, 40):
+        compiled = disparity.copy()
+        reference = disparity.copy()
+        cleanup.remove_speckles(compiled, max_size_px=size)
+        _numpy(monkeypatch, cleanup.remove_speckles, reference, max_size_px=size)
+        assert np.array_equal(compiled, reference, equal_nan=True)
+        if size:
+            assert np.isnan(compiled).sum() > np.isnan(disparity).sum()
+
 
 def test_occluded_band_is_cut_beside_a_nearer_surface(monkeypatch):
     nan = np.nan

@@ -15,7 +15,38 @@ from numpy.typing import NDArray
 
 from .jit import compiled
 
-__all__ = ['cut_occlusions', 'fill_lines', 'smooth_columns', 'smooth_rows']
+__all__ = ['cut_occlusions', 'fill_lines', 'smooth_columns', 'smooth_rows', 'speckle_fixed',
+           'speckle_unknown']
+
+
+@compiled
+def speckle_fixed(disparity: NDArray[np.float32], out: NDArray[np.int16]) -> None:
+    """Disparities (H, W) in 1/16 px, rounded down from + 1/32 px, into ``out``; NaN: -1.
+
+    Computed in float32 as the numpy version: ``floor(d * 16 + 0.5)``.
+    """
+    height, width = disparity.shape
+    for y in range(height):
+        source = disparity[y]
+        target = out[y]
+        for x in range(width):
+            value = source[x]
+            if math.isnan(value):
+                target[x] = -1
+            else:
+                target[x] = np.int16(math.floor(value * np.float32(16.0) + np.float32(0.5)))
+
+
+@compiled
+def speckle_unknown(fixed: NDArray[np.int16], disparity: NDArray[np.float32]) -> None:
+    """Set ``disparity`` (H, W) to NaN where ``fixed`` is negative (a removed segment)."""
+    height, width = disparity.shape
+    for y in range(height):
+        source = fixed[y]
+        target = disparity[y]
+        for x in range(width):
+            if source[x] < 0:
+                target[x] = np.nan
 
 
 @compiled
