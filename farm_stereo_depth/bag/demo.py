@@ -40,6 +40,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from ..pipeline.warmup import LOADING
 from .accuracy import depth_accuracy, gt_depth_from_message
 from .errors import BagError
 from .frames import FrameRecord, dense_line, summarize, write_frames_csv
@@ -129,6 +130,10 @@ class DemoOptions:
         Overrides the parameter file's matching method.
     startup_timeout_s : float
         Longest wait for the node to subscribe and advertise.
+    kernel_wait_s : float
+        Longest wait, after that, for the node's compiled kernels (it loads them after its
+        first pair or 3 s; until then it runs on numpy, with the interpolated dense map); past
+        it the replay starts anyway and the summary says so.
     drain_s : float
         After the replay, how long without a new output ends the recording.
     min_match_accuracy_percent : float
@@ -148,6 +153,7 @@ class DemoOptions:
     params_file: Path | None = None
     method: str | None = None
     startup_timeout_s: float = 60.0
+    kernel_wait_s: float = 120.0
     drain_s: float = 3.0
     min_match_accuracy_percent: float = 80.0
     max_depth_error_percent: float = 8.0
@@ -434,7 +440,8 @@ def _run_demo(options: DemoOptions | None, *,
             clock_hz=40.0 if options.sim_time else None),
             on_publish=events.on_publish(topics.left))
         _wait_for_node(player, recorder, events, node_process, options, out_dir)
-        say(f'node is up; replaying {bag.name} at {options.rate:g}x')
+        waited_s = _wait_for_kernels(events, node_process, options, out_dir)
+        say(f'node is up{waited_s}; replaying {bag.name} at {options.rate:g}x')
         played = player.run()
         summary.published = played.published
         summary.pairs_in = played.published.get(topics.left, 0)
@@ -490,6 +497,30 @@ def _wait_for_node(player: Any, recorder: Any, events: _Events,
                    f'{", ".join(silent) or "-"}; the node has not matched the '
                    f'{" and ".join(unheard) or "-"} image publisher); see {out_dir / "node.log"}')
             raise BagError(msg)
+        time.sleep(0.1)
+
+
+def _wait_for_kernels(events: _Events, process: subprocess.Popen[bytes],
+                      options: DemoOptions, out_dir: Path) -> str:
+    """Wait while the node's diagnostics say its compiled kernels load; say how long.
+
+    A replay is judged pair by pair: its first pairs should not run on numpy (with the
+    interpolated dense map, and slower) only because they came while the kernels loaded.
+    """
+    start = time.monotonic()
+    while True:
+        if process.poll() is not None:
+            msg = (f'stereo_depth_node exited with code {process.returncode} before the replay '
+                   f'(see {out_dir / "node.log"}: {_tail(out_dir / "node.log")})')
+            raise BagError(msg)
+        values = events.node_values('processing') or {}
+        kernels = values.get('Kernels', '')
+        waited = time.monotonic() - start
+        if kernels and not kernels.startswith(LOADING):
+            return f', kernels ready after {waited:.1f} s' if waited >= 0.1 else ''
+        if waited > options.kernel_wait_s:
+            return (f'; its compiled kernels still load after {waited:.0f} s, so the first '
+                    f'pairs run on numpy')
         time.sleep(0.1)
 
 

@@ -44,7 +44,10 @@ from .kernels.cache_mark import marked, write_mark
 from .params import PipelineParams
 from .run import StereoPipeline
 
-__all__ = ['WARMUP_METHODS', 'KernelLoader', 'LoaderStatus', 'main', 'warm_up']
+__all__ = ['LOADING', 'WARMUP_METHODS', 'KernelLoader', 'LoaderStatus', 'main', 'warm_up']
+
+#: How :meth:`LoaderStatus.describe` begins while the kernels load (a node's diagnostics).
+LOADING = 'numpy while the compiled kernels load'
 
 _SIZE_PX = (160, 120)
 _SHIFT_PX = 12
@@ -160,7 +163,7 @@ class LoaderStatus:
         if self.state == 'off':
             return f'numpy ({kernels.jit_status()})'
         if self.state == 'loading':
-            return f'numpy while the compiled kernels load ({self.elapsed_s:.0f} s so far)'
+            return f'{LOADING} ({self.elapsed_s:.0f} s so far)'
         if self.state == 'failed':
             return f'numpy (the compiled kernels failed to load: {self.error})'
         if math.isnan(self.compile_s):
