@@ -42,7 +42,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from . import kernels
-from .boxbits import REACH_PX, hamming
+from .boxbits import hamming
 from .dense import _first_per_cell, rasterize_triangles, triangulate, upsample
 from .kernels.support import (
     ENERGY_SCALE,
@@ -75,9 +75,15 @@ STEEP_GRADIENT = 0.0
 PRIOR_CAP_PX = 3.0
 #: Half-width of the band searched at pixels outside the support's hull, px.
 BAND_EXTENDED_PX = 4
-#: Pixels nearer the image's left or right border than this are not matched (their window
-#: would run past it), px.
-MARGIN_PX = REACH_PX
+#: Pixels nearer the image's left or right border than this are not matched, nor matched to
+#: right pixels nearer it, px. 0: every pixel whose match lies inside the right image. A window
+#: that runs past the border sees the border repeated (:mod:`.boxbits`), in both images alike,
+#: and the narrow band around the prior does the rest: on the 84 pairs of the suite, matching
+#: them (instead of keeping the window's reach, 7 px, away) raised the share of pixels known
+#: from 93.7% to 95.6% on the farm roads and from 95.7% to 97.4% of the pixels both cameras
+#: see in the obstacle scenes, while the share off by more than 1 px went from 1.04% to 1.06%
+#: and from 2.12% to 2.14%.
+MARGIN_PX = 0
 
 
 def consistent(xy: NDArray[np.floating], disparity_px: NDArray[np.floating], *,
