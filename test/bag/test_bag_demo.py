@@ -128,3 +128,40 @@ def test_demo_refuses_an_output_that_is_a_file(tmp_path):
     with pytest.raises(BagError, match='exists and is not a folder'):
         _prepare(target)
     assert target.read_text(encoding='utf-8') == 'x'
+
+
+class _Diagnostics:
+    """Stands in for the demo's events: the node's 'processing' values, one per call."""
+
+    def __init__(self, kernels):
+        self.kernels = list(kernels)
+
+    def node_values(self, task, after_s=-math.inf):
+        assert task == 'processing'
+        value = self.kernels.pop(0) if len(self.kernels) > 1 else self.kernels[0]
+        return None if value is None else {'Kernels': value}
+
+
+class _Running:
+    returncode = None
+
+    def poll(self):
+        return None
+
+
+def test_the_replay_waits_while_the_node_loads_its_kernels(tmp_path):
+    from farm_stereo_depth.bag.demo import _wait_for_kernels
+    from farm_stereo_depth.pipeline.warmup import LOADING
+
+    options = DemoOptions(out_dir=tmp_path, kernel_wait_s=30.0)
+    loading = f'{LOADING} (1 s so far)'
+    ready = 'numba 0.68.1 (loaded from the cache in 1.0 s)'
+    events = _Diagnostics([None, loading, loading, ready])
+    said = _wait_for_kernels(events, _Running(), options, tmp_path)
+    assert said.startswith(', kernels ready after ')
+    # Ready from the first look: nothing to say; still loading past the wait: go on, and say so.
+    assert _wait_for_kernels(_Diagnostics(['numpy (FARM_STEREO_DEPTH_JIT=0)']), _Running(),
+                             options, tmp_path) == ''
+    late = _wait_for_kernels(_Diagnostics([loading]), _Running(),
+                             DemoOptions(out_dir=tmp_path, kernel_wait_s=0.3), tmp_path)
+    assert 'still load' in late and 'numpy' in late
