@@ -196,6 +196,10 @@
     # dense map, support: largest difference between a pixel's disparity and the best of its
     # right pixel, px [0 .. 10]
     support_left_right_tolerance_px: 1.0
+    # dense map, support: a pixel whose best candidate differs in more descriptor bits than this
+    # times the frame's median (at least 8 of 64) is left unknown, as where the right camera
+    # cannot see it (0: none left out) [0 .. 64]
+    support_unlike_ratio: 3.5
     # dense map, support: connected segments of fewer pixels are removed (0: none) [0 .. 1000000]
     support_speckle_px: 200
     # dense map, support: radius of the edge-aware mean along rows and columns, px (0: none) [0

@@ -158,6 +158,10 @@ class PipelineParams:
     support_left_right_tolerance_px: float = _param(
         1.0, "dense map, support: largest difference between a pixel's disparity and the best "
         'of its right pixel, px', low=0.0, high=10.0)
+    support_unlike_ratio: float = _param(
+        3.5, 'dense map, support: a pixel whose best candidate differs in more descriptor bits '
+        "than this times the frame's median (at least 8 of 64) is left unknown, as where the "
+        'right camera cannot see it (0: none left out)', low=0.0, high=64.0)
     support_speckle_px: int = _param(
         200, 'dense map, support: connected segments of fewer pixels are removed (0: none)',
         low=0, high=1000000)

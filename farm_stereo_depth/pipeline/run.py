@@ -63,7 +63,14 @@ from .refine import refine_disparity
 from .result import Matches, PipelineResult, Uniformity
 from .sgbm import sgbm_disparity
 from .sift import sift_match
-from .support import SupportPlan, SupportPrior, match_support, plan_support, support_prior
+from .support import (
+    SupportPlan,
+    SupportPrior,
+    match_support,
+    plan_support,
+    reject_unlike,
+    support_prior,
+)
 from .triangulation import depth_from_disparity, points_from_disparity
 from .uniformity import uniformity
 from .workspace import Workspace
@@ -588,6 +595,7 @@ class SupportMatch:
         self._prior_claim = Shared(lambda: prior.make(lambda: timer.run(
             'dense_map', lambda: support_prior(plan, support_disparity))))
         self.disparity = np.full((plan.height, plan.width), np.nan, np.float32)
+        self.cost_bits = np.empty((plan.height, plan.width), np.uint8)
 
     def rows(self, part: int) -> bool:
         """Match the rows of ``part`` (0 or 1: every other row; with one thread, 0 is all)."""
@@ -604,8 +612,8 @@ class SupportMatch:
             self._bits[0], self._bits[1], prior, self._textured, d_low_px=self._range[0],
             d_high_px=self._range[1], band_px=p.support_band_px,
             prior_weight=p.support_prior_weight,
-            left_right_tolerance_px=p.support_left_right_tolerance_px, rows=rows,
-            out=self.disparity))
+            left_right_tolerance_px=p.support_left_right_tolerance_px,
+            cost_bits=self.cost_bits, rows=rows, out=self.disparity))
         return True
 
     def cleaned(self) -> NDArray[np.float32]:
@@ -614,6 +622,8 @@ class SupportMatch:
         The map is in true disparity, as the matches.
         """
         p = self._params
+        self._timer.run('dense_map', lambda: reject_unlike(
+            self.disparity, self.cost_bits, ratio=p.support_unlike_ratio))
         cleaned = self._timer.run('dense_map', lambda: clean(
             self.disparity, speckle_px=p.support_speckle_px, smooth_px=p.support_smooth_px,
             gap_px=p.support_gap_px, both=self._both))

@@ -48,6 +48,7 @@ from .kernels.support import (
     ENERGY_SCALE,
     KEY_BITS,
     NO_KEY,
+    UNMATCHED_BITS,
     consistent_support,
     extend_prior,
     match_rows,
@@ -55,7 +56,7 @@ from .kernels.support import (
 from .neighbours import pairs_within
 
 __all__ = ['SupportPlan', 'SupportPrior', 'consistent', 'match_support', 'plan_support',
-           'support_prior']
+           'reject_unlike', 'support_prior']
 
 #: Support points agree with others within this distance, px.
 SUPPORT_RADIUS_PX = 20.0
@@ -256,6 +257,7 @@ def match_support(left_bits: NDArray[np.uint64], right_bits: NDArray[np.uint64],
                   prior: SupportPrior, textured: NDArray[np.bool_], *, d_low_px: int,
                   d_high_px: int, band_px: int,
                   prior_weight: float, left_right_tolerance_px: float,
+                  cost_bits: NDArray[np.uint8] | None = None,
                   rows: tuple[int, int, int] | None = None,
                   out: NDArray[np.float32] | None = None) -> NDArray[np.float32]:
     """Disparity (H, W) float32 of every pixel, matched near its prior; NaN where unmatched.
@@ -277,6 +279,9 @@ def match_support(left_bits: NDArray[np.uint64], right_bits: NDArray[np.uint64],
         :data:`PRIOR_CAP_PX` px).
     left_right_tolerance_px : float
         Largest difference between a pixel's disparity and its right pixel's best.
+    cost_bits : ndarray of uint8, shape (H, W), optional
+        Where to write each matched pixel's Hamming distance to its best candidate
+        (:data:`.kernels.support.UNMATCHED_BITS` elsewhere), for :func:`reject_unlike`.
     rows : (int, int, int), optional
         Only rows ``range(*rows)`` (into ``out``, which then holds the others): every other
         row on each of the pipeline's threads. Every row is matched on its own.
@@ -298,17 +303,19 @@ def match_support(left_bits: NDArray[np.uint64], right_bits: NDArray[np.uint64],
     y0, y1, stride = rows if rows is not None else (0, height, 1)
     if out is None:
         out = np.full((height, width), np.nan, np.float32)
+    if cost_bits is None:
+        cost_bits = np.empty((height, width), np.uint8)
     if kernels.enabled():
         match_rows(left_bits.reshape(-1), right_bits.reshape(-1), prior.disparity_px,
                    np.ascontiguousarray(textured, np.bool_), prior.corners, prior.extended,
                    prior.step, int(d_low_px), int(d_high_px), int(band_px), BAND_EXTENDED_PX,
                    float(prior_weight), PRIOR_CAP_PX, SPAN_MIN_PX, SPAN_FULL_PX, MARGIN_PX,
-                   float(left_right_tolerance_px), y0, y1, stride, out)
+                   float(left_right_tolerance_px), y0, y1, stride, out, cost_bits)
         return out
     ys = np.arange(y0, y1, stride, dtype=np.int64)
-    out[ys] = _match_numpy(left_bits, right_bits, prior, textured, ys, d_low=int(d_low_px),
-                           d_high=int(d_high_px), band=int(band_px),
-                           weight=float(prior_weight), tolerance=float(left_right_tolerance_px))
+    out[ys], cost_bits[ys] = _match_numpy(
+        left_bits, right_bits, prior, textured, ys, d_low=int(d_low_px), d_high=int(d_high_px),
+        band=int(band_px), weight=float(prior_weight), tolerance=float(left_right_tolerance_px))
     return out
 
 
@@ -357,13 +364,17 @@ def _candidates(prior: SupportPrior, ys: NDArray[np.int64], band: int, d_low: in
 def _match_numpy(left_bits: NDArray[np.uint64], right_bits: NDArray[np.uint64],
                  prior: SupportPrior, textured: NDArray[np.bool_], ys: NDArray[np.int64], *,
                  d_low: int, d_high: int, band: int, weight: float,
-                 tolerance: float) -> NDArray[np.float32]:
-    """Rows ``ys`` of :func:`match_support` in numpy: a loop over disparities, not pixels."""
+                 tolerance: float) -> tuple[NDArray[np.float32], NDArray[np.uint8]]:
+    """Rows ``ys`` of :func:`match_support` in numpy (the map and the cost bits).
+
+    A loop over disparities, not pixels.
+    """
     width = prior.disparity_px.shape[1]
     out = np.full((ys.size, width), np.nan, np.float32)
+    bits_out = np.full((ys.size, width), UNMATCHED_BITS, np.uint8)
     xs = np.arange(MARGIN_PX, width - MARGIN_PX)
     if xs.size == 0 or ys.size == 0:
-        return out
+        return out, bits_out
     mu, lows, highs = _candidates(prior, ys, band, d_low, d_high)
     active = ~np.isnan(mu) & textured[ys][:, xs]
     high_ok = np.minimum(d_high, xs - MARGIN_PX)[None, :]
@@ -392,10 +403,12 @@ def _match_numpy(left_bits: NDArray[np.uint64], right_bits: NDArray[np.uint64],
     chosen = np.where(matched, best & mask, 0)
     back = np.take_along_axis(right_best, np.clip(xs[None, :] - chosen, 0, width - 1), axis=1)
     kept = matched & (np.abs((back & mask) - chosen) <= tolerance)
+    best_bits = hamming(left, np.take_along_axis(right, np.clip(xs[None, :] - chosen, 0,
+                                                                 width - 1), axis=1))
     fit = kept & (xs[None, :] - chosen - 1 >= MARGIN_PX) & (chosen >= 1)
     columns = np.clip(xs[None, :] - chosen, 1, width - 2)
     c_minus = hamming(left, np.take_along_axis(right, columns + 1, axis=1)).astype(np.float64)
-    c_zero = hamming(left, np.take_along_axis(right, columns, axis=1)).astype(np.float64)
+    c_zero = best_bits.astype(np.float64)
     c_plus = hamming(left, np.take_along_axis(right, columns - 1, axis=1)).astype(np.float64)
     curvature = c_minus - 2.0 * c_zero + c_plus
     bent = fit & (curvature > 0.0)
@@ -403,4 +416,44 @@ def _match_numpy(left_bits: NDArray[np.uint64], right_bits: NDArray[np.uint64],
         shift = np.clip(0.5 * (c_minus - c_plus) / curvature, -0.5, 0.5)
     offset = np.where(bent, shift, 0.0)
     out[:, xs] = np.where(kept, chosen + offset, np.nan).astype(np.float32)
-    return out
+    bits_out[:, xs] = np.where(kept, best_bits, UNMATCHED_BITS).astype(np.uint8)
+    return out, bits_out
+
+
+#: The least limit of :func:`reject_unlike`, in descriptor bits: a frame of near-perfect
+#: matches (a median of 1-2 bits) keeps its ordinary noise.
+UNLIKE_FLOOR_BITS = 8
+
+
+def reject_unlike(disparity_px: NDArray[np.float32], cost_bits: NDArray[np.uint8], *,
+                  ratio: float) -> float:
+    """Set to NaN, in place, the pixels whose best candidate looks unlike them; return the limit.
+
+    The limit is ``ratio`` times the frame's median distance of its matched pixels to their
+    best candidates (at least :data:`UNLIKE_FLOOR_BITS`): relative to the frame, so that the
+    cameras' noise, blur and exposure, which raise every distance, do not remove the right
+    matches with the wrong. ``ratio`` 0 removes nothing (and returns NaN).
+
+    Why: where the right camera cannot see a pixel (a gap between a person's legs, the ground
+    behind a post), the band around the prior offers only wrong candidates, and their best,
+    consistent with the right pixels' best, passed the left-right check. Unrelated windows
+    differ in about 32 of the 64 bits; the right match of a rendered farm scene in 3-4 (its
+    99th percentile 11-16).
+
+    On the 84 pairs of the suite (mean over pairs: farm roads known / off by more than 1 px;
+    obstacle scenes, pixels both cameras see, known / off by more than 1 px; off by more than
+    2 px within 10 px of a discontinuity): off 95.6 / 1.06, 97.4 / 2.14, 8.27; ratio 5: 95.6 /
+    1.05, 97.2 / 2.10, 8.10; 4: 95.5 / 1.00, 97.0 / 2.05, 7.92; 3.5 (the default): 95.3 /
+    0.93, 96.7 / 1.98, 7.83; 3: 95.0 / 0.85, 96.4 / 1.89, 7.54. A smooth trade of known pixels
+    for right ones; 3.5 keeps both farm-road targets (95% known, 1% off) with some margin.
+    """
+    if ratio <= 0:
+        return float('nan')
+    matched = cost_bits[::2, ::2]
+    sample = matched[matched != UNMATCHED_BITS]
+    if sample.size == 0:
+        return float('nan')
+    limit = max(float(ratio) * float(np.median(sample)), float(UNLIKE_FLOOR_BITS))
+    np.copyto(disparity_px, np.float32(np.nan),
+              where=(cost_bits > limit) & (cost_bits != UNMATCHED_BITS))
+    return limit

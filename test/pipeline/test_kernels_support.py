@@ -10,6 +10,7 @@ from farm_stereo_depth.pipeline import cleanup, kernels, support
 from farm_stereo_depth.pipeline.boxbits import PAIRS, box_bits, hamming, textured
 from farm_stereo_depth.pipeline.dense import _rasterize_compiled, _rasterize_numpy, triangulate
 from farm_stereo_depth.pipeline.kernels import jit
+from farm_stereo_depth.pipeline.kernels.support import UNMATCHED_BITS
 
 from .conftest import texture
 
@@ -186,14 +187,55 @@ def test_compiled_matching_equals_numpy(monkeypatch, band, weight, rows):
                   left_right_tolerance_px=1.0, rows=rows)
     flat = textured(left)
     flat[40:60, 40:80] = False  # some pixels not matched
-    compiled = support.match_support(bits_l, bits_r, prior, flat, **kwargs)
+    costs = np.full(flat.shape, 7, np.uint8), np.full(flat.shape, 7, np.uint8)
+    compiled = support.match_support(bits_l, bits_r, prior, flat, cost_bits=costs[0],
+                                     **kwargs)
     reference = _numpy(monkeypatch, support.match_support, bits_l, bits_r, prior, flat,
-                       **kwargs)
+                       cost_bits=costs[1], **kwargs)
+    ys = np.arange(*rows) if rows is not None else np.arange(flat.shape[0])
+    assert np.array_equal(costs[0][ys], costs[1][ys])
+    assert np.array_equal(costs[0][ys] == UNMATCHED_BITS, np.isnan(compiled[ys]))
     assert np.isnan(compiled[40:60, 40:80]).all()
     assert np.array_equal(np.isnan(compiled), np.isnan(reference))
     known = ~np.isnan(compiled)
     assert known.mean() > 0.2
     np.testing.assert_allclose(compiled[known], reference[known], atol=1e-6)
+
+
+def test_a_pixel_whose_best_candidate_looks_unlike_it_stays_unknown():
+    # Every pixel 10 px apart in the two images, the support on that plane; then what the
+    # right camera shows of a band is another texture: no candidate there looks alike.
+    width, height = 160, 120
+    image = _image(7, width + 10, height)
+    left, right = image[:, :width].copy(), image[:, 10:width + 10].copy()
+    right[30:70, 40:100] = _image(99, 60, 40)
+    rng = np.random.default_rng(3)
+    xy = np.rint(rng.uniform([20, 10], [width - 10, height - 10], (300, 2)))
+    plan = support.plan_support(xy, np.full(300, 10.0), width=width, height=height,
+                                downscale=4)
+    prior = support.support_prior(plan, np.full(300, 10.0))
+    bits_l, bits_r = box_bits(left)[0], box_bits(right)[0]
+    flat = textured(left)
+    costs = np.empty(flat.shape, np.uint8)
+    matched = support.match_support(bits_l, bits_r, prior, flat, d_low_px=1, d_high_px=40,
+                                    band_px=1, prior_weight=0.75,
+                                    left_right_tolerance_px=1.0, cost_bits=costs)
+    inside = (slice(40, 60), slice(60, 100))  # left pixels whose right pixel is in the band
+    outside = np.zeros(flat.shape, bool)  # away from the band, and from the borders, where
+    outside[:, 20:150] = True             # one window sees the border repeated and the
+    outside[20:80, 30:120] = False        # other does not
+    outside &= np.isfinite(matched)
+    assert np.isfinite(matched[inside]).mean() > 0.5  # their best passed the checks
+    kept = matched.copy()
+    limit = support.reject_unlike(kept, costs, ratio=3.5)
+    assert limit == support.UNLIKE_FLOOR_BITS  # the right matches differ in ~0 bits here
+    assert np.isfinite(kept[inside]).mean() < 0.05
+    assert np.isfinite(kept[outside]).all()
+    np.testing.assert_array_equal(kept[outside], matched[outside])
+    # Off, nothing goes.
+    again = matched.copy()
+    assert np.isnan(support.reject_unlike(again, costs, ratio=0.0))
+    assert np.array_equal(again, matched, equal_nan=True)
 
 
 @needs_kernels

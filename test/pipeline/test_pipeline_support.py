@@ -47,7 +47,9 @@ def test_a_step_edge_stays_sharp(layered_pair):
     assert known[seen].mean() > 0.95
     error = np.abs(disparity - truth)
     near = _near_edges(truth, 10) & seen
-    assert known[near].mean() > 0.85
+    # Windows across the edge see both planes; those that differ from every candidate are
+    # left unknown (support_unlike_ratio), not guessed: 80% of these pixels stay known.
+    assert known[near].mean() > 0.78
     assert (error[near & known] > 2.0).mean() < 0.02
     assert (error[seen & known] > 1.0).mean() < 0.01
     # Row by row, the step is where it is: the background up to its occluded band (but for
@@ -139,6 +141,8 @@ def test_interpolate_stays_available_and_differs(layered_pair):
     ('support_prior_weight', -0.5, '>= 0'),
     ('support_prior_weight', float('nan'), 'finite'),
     ('support_left_right_tolerance_px', 11.0, '<= 10'),
+    ('support_unlike_ratio', -1.0, '>= 0'),
+    ('support_unlike_ratio', 65.0, '<= 64'),
     ('support_speckle_px', -3, '>= 0'),
     ('support_smooth_px', 16, '<= 15'),
     ('support_gap_px', True, 'of type int'),

@@ -30,8 +30,8 @@ from numpy.typing import NDArray
 
 from .jit import compiled
 
-__all__ = ['ENERGY_SCALE', 'KEY_BITS', 'NO_KEY', 'consistent_support', 'extend_prior',
-           'match_rows']
+__all__ = ['ENERGY_SCALE', 'KEY_BITS', 'NO_KEY', 'UNMATCHED_BITS', 'consistent_support',
+           'extend_prior', 'match_rows']
 
 #: Energies are integers: 16 per descriptor bit; the prior's penalty is computed from the
 #: disparities in 1/16 px and the weight in 1/16 bit (so ``>> 4`` scales it back).
@@ -40,6 +40,8 @@ ENERGY_SCALE = 16
 KEY_BITS = 11
 #: The key of no candidate (greater than every real one).
 NO_KEY = 1 << 62
+#: ``cost_bits`` of a pixel left unmatched (a match differs in at most 64 bits).
+UNMATCHED_BITS = 255
 
 
 @compiled
@@ -176,10 +178,13 @@ def match_rows(left: NDArray[np.uint64], right: NDArray[np.uint64], prior: NDArr
                extended: NDArray[np.bool_], step: int,
                d_low: int, d_high: int, band: int, band_extended: int, weight: float,
                cap: float, span_min: float, span_full: float, margin: int, tolerance: float,
-               y0: int, y1: int, stride: int, out: NDArray[np.float32]) -> None:
+               y0: int, y1: int, stride: int, out: NDArray[np.float32],
+               cost_bits: NDArray[np.uint8]) -> None:
     """Disparity of every pixel of rows ``y0, y0 + stride, ..`` below ``y1`` into ``out`` (H, W).
 
-    NaN where unmatched. ``left`` and ``right`` are the descriptors flattened (H * W); only
+    NaN where unmatched; ``cost_bits`` (H, W) gets the Hamming distance of each matched pixel's
+    best candidate (:data:`UNMATCHED_BITS` where unmatched). ``left`` and ``right`` are the
+    descriptors flattened (H * W); only
     ``textured`` pixels are matched; the other parameters as :func:`..support.match_support`
     takes them (``corners`` sorted).
     Pixel (x, y) reads its grid node's ``corners`` and ``extended`` at ``(y // step,
@@ -206,6 +211,7 @@ def match_rows(left: NDArray[np.uint64], right: NDArray[np.uint64], prior: NDArr
         right_key[:] = NO_KEY
         best_key[:] = NO_KEY
         out[y, :] = np.nan
+        cost_bits[y, :] = UNMATCHED_BITS
         for node_c in range(cols):
             first = max(node_c * step, margin)
             last = min(node_c * step + step, width - margin) if node_c < cols - 1 \
@@ -276,12 +282,14 @@ def match_rows(left: NDArray[np.uint64], right: NDArray[np.uint64], prior: NDArr
             d = best_key[x] & mask
             if abs((right_key[x - d] & mask) - d) > tolerance:
                 continue
+            here = np.uint64(y * width + x)
+            word = left[here]
+            best_bits = _popcount(word ^ right[here - np.uint64(d)])
+            cost_bits[y, x] = best_bits
             offset = 0.0
             if x - d - 1 >= margin and d >= 1:
-                here = np.uint64(y * width + x)
-                word = left[here]
                 c_minus = float(_popcount(word ^ right[here - np.uint64(d - 1)]))
-                c_zero = float(_popcount(word ^ right[here - np.uint64(d)]))
+                c_zero = float(best_bits)
                 c_plus = float(_popcount(word ^ right[here - np.uint64(d + 1)]))
                 curvature = c_minus - 2.0 * c_zero + c_plus
                 if curvature > 0.0:
