@@ -252,11 +252,17 @@ def test_compiled_smoothing_and_filling_equal_numpy(monkeypatch):
         assert np.array_equal(np.isnan(compiled), np.isnan(disparity))
         np.testing.assert_allclose(compiled, reference, atol=1e-5)
     for gap in (1, 4, 16):
-        compiled = disparity.copy()
-        reference = disparity.copy()
-        cleanup.fill_gaps(compiled, max_gap_px=gap)
-        _numpy(monkeypatch, cleanup.fill_gaps, reference, max_gap_px=gap)
-        assert np.array_equal(compiled, reference, equal_nan=True)
+        _same_in_place(monkeypatch, cleanup.fill_gaps, disparity, max_gap_px=gap)
+
+
+def _same_in_place(monkeypatch, func, disparity, **kwargs):
+    """Run ``func`` in place on copies, compiled and on numpy; they must agree. The first."""
+    compiled = disparity.copy()
+    reference = disparity.copy()
+    func(compiled, **kwargs)
+    _numpy(monkeypatch, func, reference, **kwargs)
+    assert np.array_equal(compiled, reference, equal_nan=True)
+    return compiled
 
 
 def test_filling_joins_close_values_and_never_a_depth_edge():
@@ -300,11 +306,8 @@ def test_compiled_speckle_conversions_equal_numpy(monkeypatch):
     disparity[rng.random(disparity.shape) < 0.2] = np.nan
     disparity[0, :4] = [0.0, 1.0 / 32, 31.0 / 32, 1023.97]
     for size in (0, 5, 40):
-        compiled = disparity.copy()
-        reference = disparity.copy()
-        cleanup.remove_speckles(compiled, max_size_px=size)
-        _numpy(monkeypatch, cleanup.remove_speckles, reference, max_size_px=size)
-        assert np.array_equal(compiled, reference, equal_nan=True)
+        compiled = _same_in_place(monkeypatch, cleanup.remove_speckles, disparity,
+                                  max_size_px=size)
         if size:
             assert np.isnan(compiled).sum() > np.isnan(disparity).sum()
 
