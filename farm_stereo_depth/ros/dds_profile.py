@@ -6,6 +6,12 @@ best-effort reader (the sensor-data QoS that drivers and this node use) loses ma
 without anyone counting. This profile gives every participant a 32 MiB shared-memory segment and
 4 MiB UDP socket buffers, so that local best-effort image streams arrive whole.
 
+It also announces each participant every second instead of every 3 s. A process started next
+to running ones (the node beside the capture bridge) sometimes does not hear their first
+answer and learns of them only at their next announcement: in 3-4 of 8 starts of two plain
+rclpy processes on the AMD EPYC VM, matched 1.5 s later instead of at once; with the early one
+announcing every second, 0.55 s later. The announcement is a few hundred bytes.
+
 Every process of the graph that sends or receives images (the capture bridge or ``ros2 bag
 play``, stereo_depth_node, the navigation nodes) should load it: the segment belongs to the
 writer. ``FASTRTPS_DEFAULT_PROFILES_FILE`` names the file (Fast DDS 2.x, ROS 2 Jazzy).
@@ -42,7 +48,8 @@ LARGE_IMAGES_PROFILE_XML = """\
 <?xml version="1.0" encoding="UTF-8" ?>
 <!-- Fast DDS profile for full-size camera images on one machine (see
      farm_stereo_depth.ros.dds_profile): a 32 MiB shared-memory segment and 4 MiB UDP socket
-     buffers, so that best-effort image topics are not lost in fragments. -->
+     buffers, so that best-effort image topics are not lost in fragments, and an announcement
+     every second, so that a process started later finds this one sooner. -->
 <profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
   <transport_descriptors>
     <transport_descriptor>
@@ -60,6 +67,14 @@ LARGE_IMAGES_PROFILE_XML = """\
   </transport_descriptors>
   <participant profile_name="large_images" is_default_profile="true">
     <rtps>
+      <builtin>
+        <discovery_config>
+          <leaseAnnouncement>
+            <sec>1</sec>
+            <nanosec>0</nanosec>
+          </leaseAnnouncement>
+        </discovery_config>
+      </builtin>
       <userTransports>
         <transport_id>shm_large_images</transport_id>
         <transport_id>udp_large_images</transport_id>
