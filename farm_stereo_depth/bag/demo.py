@@ -471,6 +471,14 @@ def _run_demo(options: DemoOptions | None, *,
     return summary
 
 
+def _raise_if_exited(process: subprocess.Popen[bytes], out_dir: Path) -> None:
+    """Raise a BagError, with the end of its log, if the node exited before the replay."""
+    if process.poll() is not None:
+        msg = (f'stereo_depth_node exited with code {process.returncode} before the replay '
+               f'(see {out_dir / "node.log"}: {_tail(out_dir / "node.log")})')
+        raise BagError(msg)
+
+
 def _wait_for_node(player: Any, recorder: Any, events: _Events,
                    process: subprocess.Popen[bytes], options: DemoOptions,
                    out_dir: Path) -> None:
@@ -481,10 +489,7 @@ def _wait_for_node(player: Any, recorder: Any, events: _Events,
     """
     deadline = time.monotonic() + options.startup_timeout_s
     while True:
-        if process.poll() is not None:
-            msg = (f'stereo_depth_node exited with code {process.returncode} before the replay '
-                   f'(see {out_dir / "node.log"}: {_tail(out_dir / "node.log")})')
-            raise BagError(msg)
+        _raise_if_exited(process, out_dir)
         waiting = [t for t, n in player.subscriber_counts().items() if n == 0]
         silent = [t for t, n in recorder.publisher_counts().items()
                   if n == 0 and t not in _OPTIONAL]
@@ -509,10 +514,7 @@ def _wait_for_kernels(events: _Events, process: subprocess.Popen[bytes],
     """
     start = time.monotonic()
     while True:
-        if process.poll() is not None:
-            msg = (f'stereo_depth_node exited with code {process.returncode} before the replay '
-                   f'(see {out_dir / "node.log"}: {_tail(out_dir / "node.log")})')
-            raise BagError(msg)
+        _raise_if_exited(process, out_dir)
         values = events.node_values('processing') or {}
         kernels = values.get('Kernels', '')
         waited = time.monotonic() - start

@@ -107,9 +107,9 @@ def consistent(xy: NDArray[np.floating], disparity_px: NDArray[np.floating], *,
     pairs = pairs_within(points, radius_px)
     delta = points[pairs[:, 0]] - points[pairs[:, 1]]
     distance_sq = delta[:, 0] * delta[:, 0] + delta[:, 1] * delta[:, 1]
-    agree = ((distance_sq <= radius_px * radius_px)
-             & (np.abs(values[pairs[:, 0]] - values[pairs[:, 1]])
-                <= tolerance_px + slope * np.sqrt(distance_sq)))
+    # The pairs are within the radius already; the disparities must agree too.
+    agree = (np.abs(values[pairs[:, 0]] - values[pairs[:, 1]])
+             <= tolerance_px + slope * np.sqrt(distance_sq))
     count = (np.bincount(pairs[agree, 0], minlength=points.shape[0])
              + np.bincount(pairs[agree, 1], minlength=points.shape[0]))
     return np.asarray(count >= needed, bool)

@@ -235,12 +235,7 @@ class KernelLoader:
         try:
             if self._child_enabled and not marked():
                 self._compile_in_child()
-            deadline = time.monotonic() + self._first_frame_wait_s
-            while not (self._first_frame.is_set() or self._stopping.is_set()):
-                left_s = deadline - time.monotonic()
-                if left_s <= 0:
-                    break
-                self._first_frame.wait(min(left_s, 0.1))
+            self._first_frame.wait(self._first_frame_wait_s)  # stop() sets it too
             if self._stopping.is_set():
                 return
             self._load_s = warm_up_methods(params=self._params, stop=self._stopping)
@@ -321,6 +316,7 @@ class KernelLoader:
         runs later compiles or loads them on its first frame, as without a loader.
         """
         self._stopping.set()
+        self._first_frame.set()  # a loader waiting for the first frame waits no more
         with self._lock:
             child = self._child
         if child is not None and child.poll() is None:
