@@ -40,6 +40,8 @@ def test_names_do_not_clash_with_the_pipeline_or_the_node():
     ({'road_smoothing_s': float('nan')}, 'road_smoothing_s must be finite'),
     ({'road': 'yes'}, 'road must be of type bool'),
     ({'obstacle_min_pixels': True}, 'obstacle_min_pixels must be of type int'),
+    ({'obstacle_min_face_px': -1.0}, 'obstacle_min_face_px must be >= 0'),
+    ({'obstacle_min_face_px': 500.0}, 'obstacle_min_face_px must be <= 200'),
     ({'road_fit_range_m': 30.0}, 'road_fit_range_m .* must not exceed road_max_range_m'),
     ({'obstacle_min_height_m': 2.0, 'obstacle_max_height_m': 1.0},
      'obstacle_min_height_m .* must be below obstacle_max_height_m'),
