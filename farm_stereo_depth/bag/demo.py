@@ -135,7 +135,10 @@ class DemoOptions:
         first pair or 3 s; until then it runs on numpy, with the interpolated dense map); past
         it the replay starts anyway and the summary says so.
     drain_s : float
-        After the replay, how long without a new output ends the recording.
+        After the replay (or its last output), how long the node's diagnostics must have said
+        that it holds no pair before the recording ends, when they do not account for every
+        pair played; a node silent for five times this long (no output, no diagnostics) ends
+        it too.
     min_match_accuracy_percent : float
         Least median matching accuracy that passes.
     max_depth_error_percent : float
@@ -353,6 +356,11 @@ class _Events:
         values = _diagnostic_values(latest[3], task)
         return values or None
 
+    def last_arrival_s(self) -> float | None:
+        """Steady time of the last message recorded, diagnostics included."""
+        with self.lock:
+            return self.arrivals[-1][0] if self.arrivals else None
+
     def last_output_s(self) -> float | None:
         """Steady time of the last depth, points or disparity message (not diagnostics)."""
         with self.lock:
@@ -543,21 +551,44 @@ def _accounted(values: dict[str, str] | None) -> float:
     return total if math.isfinite(total) else 0.0
 
 
+def _holds_none(events: _Events, after_s: float) -> bool:
+    """Whether the node's latest diagnostics after ``after_s`` say it holds no pair.
+
+    That is every pair it received is processed, dropped, failed or rejected: none waits or is
+    in progress.
+    """
+    output = events.node_values('output', after_s=after_s)
+    received = events.node_values('input', after_s=after_s)
+    if output is None or received is None:
+        return False
+    return (_accounted(output) + _number(received.get('Pairs rejected'))
+            >= _number(received.get('Pairs received')))
+
+
+_SILENT_DRAINS = 5
+
+
 def _drain(events: _Events, options: DemoOptions, process: subprocess.Popen[bytes],
            pairs_in: int) -> None:
     """Wait for the last outputs.
 
     That is until the node's diagnostics, published after its last output, account for every
-    pair played, or until nothing came for ``drain_s``.
+    pair played; or until for ``drain_s`` they said that the node holds no pair (the others did
+    not reach it); or until the node was silent for ``_SILENT_DRAINS`` times that. A node that
+    is only slow (a slow machine, a long pair) is waited for: the summary judges what it made.
     """
     ended = time.monotonic()
+    cap_s = 10 * options.drain_s + 10.0
     while process.poll() is None:
         now = time.monotonic()
         last = events.last_output_s()
         since = last if last is not None and last > ended else ended
         if _accounted(events.node_values('output', after_s=since)) >= pairs_in:
             return
-        if now - since >= options.drain_s or now - ended > 10 * options.drain_s + 10.0:
+        if now - since >= options.drain_s and _holds_none(events, since + options.drain_s):
+            return
+        heard = max(since, events.last_arrival_s() or since)
+        if now - heard >= _SILENT_DRAINS * options.drain_s or now - ended > cap_s:
             return
         time.sleep(0.1)
 

@@ -14,7 +14,9 @@ def test_demo_replays_records_and_measures(stereo_bag, tmp_path):
     bag = stereo_bag(frames=6, rate_hz=5.0)
     out = tmp_path / 'demo'
     summary = run_demo(DemoOptions(bag=bag, out_dir=out, drain_s=2.0))
-    assert summary.ok, summary.lines()
+    if not summary.ok:  # the whole summary and the node's log, which a failure shows
+        print('\n'.join(summary.lines()), (out / 'node.log').read_text(), sep='\n')
+    assert summary.ok, summary.failures
     assert summary.pairs_in == 6
     depth_count = summary.recorded['/depth']
     assert 1 <= depth_count <= 6
@@ -165,3 +167,61 @@ def test_the_replay_waits_while_the_node_loads_its_kernels(tmp_path):
     late = _wait_for_kernels(_Diagnostics([loading]), _Running(),
                              DemoOptions(out_dir=tmp_path, kernel_wait_s=0.3), tmp_path)
     assert 'still load' in late and 'numpy' in late
+
+
+def _diagnostics(received, processed, in_progress=0, rejected=0):
+    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+    from rclpy.serialization import serialize_message
+
+    def status(task, values):
+        return DiagnosticStatus(name=f'stereo_depth_node: {task}', values=[
+            KeyValue(key=k, value=str(v)) for k, v in values.items()])
+
+    return serialize_message(DiagnosticArray(status=[
+        status('input', {'Pairs received': received, 'Pairs rejected': rejected}),
+        status('output', {'Pairs processed': processed, 'Pairs dropped': 0, 'Pairs failed': 0,
+                          'Pairs in progress': in_progress})]))
+
+
+def _feed(events, script):
+    """Play ``script`` ((delay_s, topic, data), ...) into ``events`` on a thread."""
+    import threading
+    import time
+
+    fed = []
+
+    def run():
+        for delay_s, topic, data in script:
+            time.sleep(delay_s)
+            events.on_message(topic, data, 0, time.monotonic())
+            fed.append(time.monotonic())
+
+    thread = threading.Thread(target=run)
+    thread.start()
+    return thread, fed
+
+
+def test_the_drain_waits_for_a_slow_node_and_ends_when_it_holds_no_pair(tmp_path):
+    import time
+
+    from farm_stereo_depth.bag.demo import _drain, _Events
+
+    options = DemoOptions(out_dir=tmp_path, drain_s=0.3)
+    # A slow node: for 3 drains no output, but its diagnostics say a pair is in progress.
+    events = _Events()
+    busy = [(0.2, '/diagnostics', _diagnostics(3, 1, in_progress=1)) for _ in range(5)]
+    thread, fed = _feed(events, busy + [(0.2, '/depth', b''),
+                                        (0.1, '/diagnostics', _diagnostics(3, 3))])
+    _drain(events, options, _Running(), pairs_in=3)
+    returned = time.monotonic()
+    thread.join()
+    assert len(fed) == 7 and returned >= fed[-1]
+    # Two pairs never reached the node: it holds none, so the drain ends without them.
+    events = _Events()
+    thread, fed = _feed(events, [(0.1, '/diagnostics', _diagnostics(1, 1))] * 12)
+    _drain(events, options, _Running(), pairs_in=3)
+    returned = time.monotonic()
+    thread.join()
+    assert returned < fed[-1]
+    # A node that says nothing at all ends it too.
+    _drain(_Events(), options, _Running(), pairs_in=3)
