@@ -52,6 +52,7 @@ from .kernels.support import (
     consistent_support,
     extend_prior,
     match_rows,
+    triangle_corners,
 )
 from .neighbours import pairs_within
 
@@ -193,7 +194,10 @@ def support_prior(plan: SupportPlan, disparity_px: NDArray[np.floating]) -> Supp
     coarse = rasterize_triangles(plan.grid_xy, values, plan.simplices, width=grid_w,
                                  height=grid_h, index=triangle)
     corners = np.full((grid_h, grid_w, 3), np.nan, np.float32)
-    if plan.simplices.shape[0]:
+    if plan.simplices.shape[0] and kernels.enabled():
+        triangle_corners(plan.grid_xy, values, plan.simplices, float(step), STEEP_GRADIENT,
+                         triangle, corners)
+    elif plan.simplices.shape[0]:
         per_triangle = np.sort(values[plan.simplices], axis=1).astype(np.float32)
         # A triangle on a plane that is not steep needs no search between its corners: its
         # plane is right there. Only the steep ones may bridge a depth edge.
@@ -449,11 +453,16 @@ def reject_unlike(disparity_px: NDArray[np.float32], cost_bits: NDArray[np.uint8
     """
     if ratio <= 0:
         return float('nan')
-    matched = cost_bits[::2, ::2]
-    sample = matched[matched != UNMATCHED_BITS]
-    if sample.size == 0:
+    # The median of the sampled matched pixels from their histogram: np.median's value (the
+    # mean of the two middle ones for an even count), without its sort (1 ms of 1.9).
+    counts = np.bincount(cost_bits[::2, ::2].ravel(), minlength=UNMATCHED_BITS + 1)
+    counts[UNMATCHED_BITS] = 0
+    size = int(counts.sum())
+    if size == 0:
         return float('nan')
-    limit = max(float(ratio) * float(np.median(sample)), float(UNLIKE_FLOOR_BITS))
+    below = np.cumsum(counts)
+    lower, upper = np.searchsorted(below, [(size - 1) // 2, size // 2], side='right')
+    limit = max(float(ratio) * 0.5 * float(lower + upper), float(UNLIKE_FLOOR_BITS))
     np.copyto(disparity_px, np.float32(np.nan),
               where=(cost_bits > limit) & (cost_bits != UNMATCHED_BITS))
     return limit

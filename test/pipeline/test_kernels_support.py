@@ -368,3 +368,34 @@ def test_cleanup_in_halves_equals_the_whole(monkeypatch):
     assert np.array_equal(halves, whole, equal_nan=True)
     np.testing.assert_allclose(halves, reference, atol=1e-5)
     assert np.array_equal(np.isnan(halves), np.isnan(reference))
+
+
+@needs_kernels
+def test_compiled_triangle_corners_equal_numpy_with_flat_triangles(monkeypatch):
+    # Points on a flat patch (every triangle inside it is not steep: all corners its least
+    # value) beside noisy ones, so that both kinds of triangle meet.
+    rng = np.random.default_rng(3)
+    xy = np.rint(rng.uniform([20, 10], [150, 100], (400, 2)))
+    disparity = 8.0 + rng.normal(0.0, 0.3, xy.shape[0])
+    flat = xy[:, 0] < 80
+    disparity[flat] = 12.0
+    plan = support.plan_support(xy, disparity, width=160, height=120, downscale=4)
+    compiled = support.support_prior(plan, disparity)
+    reference = _numpy(monkeypatch, support.support_prior, plan, disparity)
+    assert np.array_equal(compiled.corners, reference.corners, equal_nan=True)
+    spread = compiled.corners[..., 2] - compiled.corners[..., 0]
+    assert (spread == 0).any() and (spread > 0).any()
+
+
+def test_the_unlike_limit_is_the_median_of_the_sampled_matched_pixels():
+    rng = np.random.default_rng(5)
+    for _ in range(200):
+        height, width = (int(n) for n in rng.integers(1, 30, 2))
+        costs = rng.integers(0, 20, (height, width)).astype(np.uint8)
+        costs[rng.random((height, width)) < rng.random()] = support.UNMATCHED_BITS
+        sample = costs[::2, ::2][costs[::2, ::2] != support.UNMATCHED_BITS]
+        limit = support.reject_unlike(np.ones((height, width), np.float32), costs, ratio=3.5)
+        if sample.size == 0:
+            assert np.isnan(limit)
+        else:
+            assert limit == max(3.5 * float(np.median(sample)), support.UNLIKE_FLOOR_BITS)

@@ -2,6 +2,8 @@
 
 * :func:`consistent_support` keeps the matches that enough neighbours agree with (a grid of
   cells, as the energy filter's kernel; a point stops looking once it has found enough).
+* :func:`triangle_corners` gives each grid node the sorted disparities of its support
+  triangle's corners (all three the least where the triangle's plane is not steep).
 * :func:`extend_prior` gives the grid nodes outside every support triangle the prior of the
   nearest covered node of their row (or of the nearest covered row).
 * :func:`match_rows` matches every pixel of a set of rows: the candidate disparities around
@@ -31,7 +33,7 @@ from numpy.typing import NDArray
 from .jit import compiled
 
 __all__ = ['ENERGY_SCALE', 'KEY_BITS', 'NO_KEY', 'UNMATCHED_BITS', 'consistent_support',
-           'extend_prior', 'match_rows']
+           'extend_prior', 'match_rows', 'triangle_corners']
 
 #: Energies are integers: 16 per descriptor bit; the prior's penalty is computed from the
 #: disparities in 1/16 px and the weight in 1/16 bit (so ``>> 4`` scales it back).
@@ -88,6 +90,52 @@ def consistent_support(xy: NDArray[np.float64], disparity: NDArray[np.float64], 
                             found += 1
                     j = after[j]
         keep[i] = found >= needed
+
+
+@compiled
+def triangle_corners(grid_xy: NDArray[np.float64], values: NDArray[np.float64],
+                     simplices: NDArray[np.int64], step: float, steep: float,
+                     triangle: NDArray[np.int32], corners: NDArray[np.float32]) -> None:
+    """Write into ``corners`` (Hc, Wc, 3) the sorted corner values of each node's triangle.
+
+    ``triangle`` (Hc, Wc) names each node's triangle (-1: none; its corners are left as they
+    are). A triangle whose plane has a gradient of at most ``steep`` px of disparity per px
+    (the corners ``grid_xy * step``) gets its least value on all three corners.
+    """
+    count = simplices.shape[0]
+    sorted_values = np.empty((count, 3), np.float32)
+    for t in range(count):
+        i0, i1, i2 = simplices[t, 0], simplices[t, 1], simplices[t, 2]
+        v0, v1, v2 = values[i0], values[i1], values[i2]
+        # The gradient of the triangle's plane, as the numpy reference computes it.
+        x0, y0 = grid_xy[i0, 0] * step, grid_xy[i0, 1] * step
+        e1x, e1y = grid_xy[i1, 0] * step - x0, grid_xy[i1, 1] * step - y0
+        e2x, e2y = grid_xy[i2, 0] * step - x0, grid_xy[i2, 1] * step - y0
+        dv1, dv2 = v1 - v0, v2 - v0
+        det = e1x * e2y - e1y * e2x
+        gentle = False
+        if det != 0.0:
+            gx = (dv1 * e2y - dv2 * e1y) / det
+            gy = (e1x * dv2 - e2x * dv1) / det
+            gradient = math.hypot(gx, gy)
+            gentle = math.isfinite(gradient) and gradient <= steep
+        low, middle, high = v0, v1, v2
+        if low > middle:
+            low, middle = middle, low
+        if middle > high:
+            middle, high = high, middle
+        if low > middle:
+            low, middle = middle, low
+        sorted_values[t, 0] = low
+        sorted_values[t, 1] = low if gentle else middle
+        sorted_values[t, 2] = low if gentle else high
+    rows, cols = triangle.shape
+    for r in range(rows):
+        for c in range(cols):
+            t = triangle[r, c]
+            if t >= 0:
+                for k in range(3):
+                    corners[r, c, k] = sorted_values[t, k]
 
 
 @compiled
