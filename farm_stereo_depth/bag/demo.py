@@ -418,7 +418,7 @@ def _run_demo(options: DemoOptions | None, *,
     os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', env['ROS_AUTOMATIC_DISCOVERY_RANGE'])
 
     import rclpy
-    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 
     from .player import BagPlayer, PlayOptions
     from .recorder import BagRecorder
@@ -458,6 +458,12 @@ def _run_demo(options: DemoOptions | None, *,
         say(f'replay done: {played.total} messages in {played.wall_s:.1f} s; waiting for the '
             f'last outputs')
         _drain(events, options, node_process, summary.pairs_in)
+    except RuntimeError:
+        # A Ctrl-C shuts the context down (rclpy's handler) under whatever this process does
+        # with it then: creating a node or a publisher fails with an RCLError.
+        if rclpy.ok():
+            raise
+        raise ExternalShutdownException() from None
     finally:
         _stop_node(node_process)
         log_file.close()

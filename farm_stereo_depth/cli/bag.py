@@ -233,6 +233,13 @@ def _play(args: argparse.Namespace) -> int:
     except (KeyboardInterrupt, ExternalShutdownException):
         print('bag play: interrupted', file=sys.stderr)
         return 130
+    except RuntimeError:
+        # A Ctrl-C shuts the context down (rclpy's handler) under whatever this process does
+        # with it then: creating the node or a publisher fails with an RCLError.
+        if rclpy.ok():
+            raise
+        print('bag play: interrupted', file=sys.stderr)
+        return 130
     finally:
         if player is not None:
             player.close()

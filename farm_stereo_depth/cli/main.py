@@ -38,8 +38,9 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     """Run the command line; return the exit code."""
-    args = build_parser().parse_args(argv)
     try:
+        # The parser imports every subcommand's module: a Ctrl-C meanwhile is an interrupt too.
+        args = build_parser().parse_args(argv)
         return int(args.func(args))
     except KeyboardInterrupt:
         print('interrupted', file=sys.stderr)

@@ -230,5 +230,5 @@ def test_cli_play_stops_cleanly_on_ctrl_c(stereo_bag, ros, ros_env):
         if player.poll() is None:
             player.kill()
             player.communicate(timeout=5)
-    assert player.returncode == 130
+    assert player.returncode == 130, err
     assert 'Traceback' not in err
