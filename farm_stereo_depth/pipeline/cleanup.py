@@ -43,11 +43,15 @@ from .kernels.cleanup import (
     smooth_columns,
     smooth_rows,
     speckle_fixed,
+    speckle_seam,
     speckle_unknown,
 )
 
 __all__ = ['FILL_TOLERANCE_PX', 'SMOOTH_TOLERANCE_PX', 'clean', 'cut_occluded', 'fill_gaps',
            'remove_speckles', 'smooth_disparity']
+
+#: Runs two callables, maybe side by side, and returns their results (``SideBySide.both``).
+Both = Callable[[Callable[[], Any], Callable[[], Any]], tuple[Any, Any]]
 
 #: Neighbours that differ by more than this are not averaged, px.
 SMOOTH_TOLERANCE_PX = 1.5
@@ -64,13 +68,16 @@ OCCLUSION_SLOPE = 0.2
 OCCLUSION_REACH_PX = 6
 
 
-def remove_speckles(disparity_px: NDArray[np.float32], *, max_size_px: int) -> None:
+def remove_speckles(disparity_px: NDArray[np.float32], *, max_size_px: int,
+                    both: Both | None = None) -> None:
     """Set to NaN, in place, the connected segments of at most ``max_size_px`` pixels.
 
     Segments are 4-connected where neighbours differ by at most :data:`SPECKLE_STEP_PX`, the
     disparities taken in 1/16 px: OpenCV's ``filterSpeckles`` on those int16 values, as
     stereo_image_proc uses it (~3.8 ms at 640x480; a compiled union-find of the same
-    segments took longer).
+    segments took longer). With ``both`` (and the compiled kernels) it runs on the top and the
+    bottom half at once, and :func:`.kernels.cleanup.speckle_seam` puts back what a half alone
+    judged wrongly at the seam: the same map as one ``filterSpeckles`` over the whole.
     """
     if max_size_px <= 0:
         return
@@ -78,9 +85,24 @@ def remove_speckles(disparity_px: NDArray[np.float32], *, max_size_px: int) -> N
     if kernels.enabled():
         # The same conversions in one pass each (the numpy ones took 2 of the step's 6 ms).
         fixed = np.empty(disparity_px.shape, np.int16)
-        speckle_fixed(disparity_px, fixed)
-        cv2.filterSpeckles(fixed, -1, int(max_size_px), step)
-        speckle_unknown(fixed, disparity_px)
+        seam = disparity_px.shape[0] // 2
+        if both is None or seam == 0:
+            speckle_fixed(disparity_px, fixed)
+            cv2.filterSpeckles(fixed, -1, int(max_size_px), step)
+            speckle_unknown(fixed, disparity_px)
+            return
+        original = np.empty_like(fixed)
+        halves = (np.s_[:seam], np.s_[seam:])
+
+        def filtered(rows: slice) -> None:
+            speckle_fixed(disparity_px[rows], fixed[rows])
+            original[rows] = fixed[rows]
+            cv2.filterSpeckles(fixed[rows], -1, int(max_size_px), step)  # a view: in place
+
+        both(lambda: filtered(halves[0]), lambda: filtered(halves[1]))
+        speckle_seam(original, fixed, seam, int(max_size_px), step)
+        both(lambda: speckle_unknown(fixed[halves[0]], disparity_px[halves[0]]),
+             lambda: speckle_unknown(fixed[halves[1]], disparity_px[halves[1]]))
         return
     unknown = np.isnan(disparity_px)
     # -1 marks the unknown pixels (disparities are >= 0).
@@ -205,8 +227,6 @@ def cut_occluded(disparity_px: NDArray[np.float32], *, jump_px: float = OCCLUSIO
             k += 1
 
 
-#: Runs two callables, maybe side by side, and returns their results (``SideBySide.both``).
-Both = Callable[[Callable[[], Any], Callable[[], Any]], tuple[Any, Any]]
 
 
 def clean(disparity_px: NDArray[np.float32], *, speckle_px: int, smooth_px: int, gap_px: int,
@@ -216,7 +236,7 @@ def clean(disparity_px: NDArray[np.float32], *, speckle_px: int, smooth_px: int,
     With ``both`` (and the compiled kernels), each pass after the speckles works on half of
     its lines on each side: the pipeline's two threads. The result is the same either way.
     """
-    remove_speckles(disparity_px, max_size_px=speckle_px)
+    remove_speckles(disparity_px, max_size_px=speckle_px, both=both)
     if both is None or not kernels.enabled():
         out = smooth_disparity(disparity_px, radius_px=smooth_px)
         fill_gaps(out, max_gap_px=gap_px)

@@ -399,3 +399,36 @@ def test_the_unlike_limit_is_the_median_of_the_sampled_matched_pixels():
             assert np.isnan(limit)
         else:
             assert limit == max(3.5 * float(np.median(sample)), support.UNLIKE_FLOOR_BITS)
+
+
+@needs_kernels
+def test_speckles_on_two_halves_equal_the_whole_map():
+    from concurrent.futures import ThreadPoolExecutor
+
+    rng = np.random.default_rng(21)
+    with ThreadPoolExecutor(max_workers=1) as pool:
+        def both(first, second):
+            later = pool.submit(second)
+            return first(), later.result()
+
+        for trial in range(200):
+            height, width = (int(n) for n in rng.integers(2, 70, 2))
+            # Patches of a few depths (segments of all sizes, many across the middle row),
+            # steps within and beyond the 1 px that joins neighbours, holes.
+            patches = rng.integers(0, 5, (height // 4 + 1, width // 4 + 1)).astype(np.float32)
+            disparity = (10.0 * patches.repeat(4, 0).repeat(4, 1)[:height, :width]
+                         + rng.integers(0, 3, (height, width)) * 0.75).astype(np.float32)
+            disparity[rng.random((height, width)) < 0.1] = np.nan
+            size = int(rng.integers(1, 60))
+            whole, halves = disparity.copy(), disparity.copy()
+            cleanup.remove_speckles(whole, max_size_px=size)
+            cleanup.remove_speckles(halves, max_size_px=size, both=both)
+            assert np.array_equal(whole, halves, equal_nan=True), trial
+    # A segment larger than a speckle only across the seam: each half alone holds 12 px of it.
+    disparity = np.full((40, 30), 5.0, np.float32)
+    disparity[:, 10] = np.nan
+    disparity[17:23, 0:4] = 40.0  # 24 px, 12 above and 12 below row 20
+    for run_both in (None, lambda a, b: (a(), b())):
+        kept = disparity.copy()
+        cleanup.remove_speckles(kept, max_size_px=20, both=run_both)
+        assert (kept[17:23, 0:4] == 40.0).all()

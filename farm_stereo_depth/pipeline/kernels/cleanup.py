@@ -16,7 +16,7 @@ from numpy.typing import NDArray
 from .jit import compiled
 
 __all__ = ['cut_occlusions', 'fill_lines', 'smooth_columns', 'smooth_rows', 'speckle_fixed',
-           'speckle_unknown']
+           'speckle_seam', 'speckle_unknown']
 
 
 @compiled
@@ -47,6 +47,66 @@ def speckle_unknown(fixed: NDArray[np.int16], disparity: NDArray[np.float32]) ->
         for x in range(width):
             if source[x] < 0:
                 target[x] = np.nan
+
+
+@compiled
+def speckle_seam(original: NDArray[np.int16], fixed: NDArray[np.int16], seam: int,
+                 max_size: int, step: int) -> None:
+    """Undo what removing the speckles of each half alone got wrong at row ``seam``.
+
+    ``original`` is the map in 1/16 px (-1: unknown) before, ``fixed`` after OpenCV's
+    ``filterSpeckles`` ran on rows ``0 .. seam - 1`` and ``seam ..`` separately. Only a segment
+    that crosses the seam can be judged wrongly there: each half saw a part of it. So, from each
+    removed pixel on either side of the seam that is joined to the other side, the removed
+    pixels joined to it are followed (across the seam, 4-neighbours differing by at most
+    ``step``). They are put back when they touch a pixel that was kept (their segment is larger
+    than any speckle) or number more than ``max_size``: the map is then what the whole map's
+    ``filterSpeckles`` gives.
+    """
+    height, width = original.shape
+    if seam <= 0 or seam >= height:
+        return
+    queue = np.empty(height * width, np.int64)
+    for u in range(width):
+        above = np.int32(original[seam - 1, u])
+        below = np.int32(original[seam, u])
+        if above < 0 or below < 0 or abs(above - below) > step:
+            continue
+        for v0 in (seam - 1, seam):
+            if fixed[v0, u] != -1 or original[v0, u] < 0:
+                continue  # kept, or already followed from another column
+            fixed[v0, u] = -2  # being followed
+            queue[0] = v0 * width + u
+            end = 1
+            head = 0
+            large = False
+            while head < end:
+                p = queue[head]
+                head += 1
+                v = p // width
+                x = p - v * width
+                value = np.int32(original[v, x])
+                for k in range(4):
+                    vv = v + (k == 1) - (k == 0)
+                    xx = x + (k == 3) - (k == 2)
+                    if vv < 0 or vv >= height or xx < 0 or xx >= width:
+                        continue
+                    other = np.int32(original[vv, xx])
+                    if other < 0 or abs(other - value) > step:
+                        continue
+                    now = fixed[vv, xx]
+                    if now == -1:
+                        fixed[vv, xx] = -2
+                        queue[end] = vv * width + xx
+                        end += 1
+                    elif now >= 0:
+                        large = True
+            restore = large or end > max_size
+            for i in range(end):
+                p = queue[i]
+                v = p // width
+                x = p - v * width
+                fixed[v, x] = original[v, x] if restore else -1
 
 
 @compiled
