@@ -254,6 +254,13 @@
     # window, which far ahead stands up like a face (the support map's window is 15 px; 0: off),
     # px [0 .. 200]
     obstacle_min_face_px: 15.0
+    # each obstacle's pixels are matched again from the rectified images, as a face (the depth
+    # map) and as the ground at levels from -0.2 to 0.8 m about the road; what matches as well as
+    # the ground is dropped (needs the images: the node, bag process, pair and eval pass them)
+    obstacle_image_check: true
+    # an obstacle is kept when its correlation as a face beats its best as the ground by more
+    # than this (normalised cross-correlation, 0..2) [0 .. 2]
+    obstacle_image_margin: 0.02
     # cell size of the occupancy grid, m [0.02 .. 5]
     road_grid_cell_m: 0.1
     # width of the occupancy grid across the road, centred on the camera, m [1 .. 200]

@@ -79,6 +79,9 @@ class PairDone:
     depth_m, calibration, header
         The dense depth map, the calibration and the left image's stamp (sec, nanosec) and
         frame_id, for the road stage (None when rejected).
+    grey : (ndarray, ndarray) or None
+        The pair in grey (uint8), for the road stage's check of its obstacles against the
+        images (grey: a third of the RGB images' bytes between processes).
 
     """
 
@@ -91,6 +94,7 @@ class PairDone:
     depth_m: Any = None
     calibration: Any = None
     header: tuple[int, int, str] | None = None
+    grey: tuple[Any, Any] | None = None
 
 
 def _shrink(image: Any) -> Any:
@@ -187,6 +191,7 @@ class PairWorker:
     def _run(self, job: PairJob, record: FrameRecord) -> PairDone:
         from rclpy.serialization import serialize_message
 
+        from ..road.evidence import grey_u8
         from ..ros.image_codec import compressed_msg_to_rgb8, to_rgb8
         from ..ros.outputs import build_outputs
         from .msgtypes import CAMERA_INFO, COMPRESSED_IMAGE, message_class
@@ -248,7 +253,8 @@ class PairWorker:
         return PairDone(job.index, job.stamp_ns, job.log_time_ns, record, serialized, snapshot,
                         depth_m=depth, calibration=calibration,
                         header=(int(header.stamp.sec), int(header.stamp.nanosec),
-                                str(header.frame_id)))
+                                str(header.frame_id)),
+                        grey=(grey_u8(images[0]), grey_u8(images[1])))
 
     def _diagnostics(self, record: FrameRecord, header: Any) -> Any:
         from ..ros.diagnostics import TaskReport, to_diagnostic_array

@@ -105,7 +105,8 @@ def run_benchmark(pairs: Sequence[BenchPair], methods: Sequence[str], *, repeats
                     result = pipeline.process(pair.left, pair.right, pair.calibration)
                     frames[method] += 1
                     road = roads[method].update(result.depth_m, pair.calibration,
-                                                stamp_ns=frames[method] * _FRAME_NS)
+                                                stamp_ns=frames[method] * _FRAME_NS,
+                                                images=(pair.left, pair.right))
                     if round_index > 0:
                         timings[method].append({**result.timings_ms,
                                                 ROAD_STAGE: road.timings_ms['total']})

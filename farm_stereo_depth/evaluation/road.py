@@ -107,7 +107,8 @@ def _pose_errors(result: RoadResult, truth: RoadTruth) -> tuple[float, float, fl
 def judge_road(spec: SceneSpec, *, scene: str, group: str, road: str, weather: str,
                depths: dict[str, NDArray[np.float32]], calibration: Calibration,
                params: RoadParams | None = None, obstacles: Sequence[Any] = (),
-               obstacle_ids: NDArray[np.integer] | None = None) -> list[RoadRecord]:
+               obstacle_ids: NDArray[np.integer] | None = None,
+               images: tuple[NDArray[Any], NDArray[Any]] | None = None) -> list[RoadRecord]:
     """Run the road stage on each depth map of one scene and judge it against the truth.
 
     Parameters
@@ -126,11 +127,14 @@ def judge_road(spec: SceneSpec, *, scene: str, group: str, road: str, weather: s
         The scene's obstacles (none: every obstacle found is a false detection).
     obstacle_ids : ndarray of int, shape (H, W), optional
         The obstacle each left pixel sees (-1: none), to tell which one a found one is.
+    images : (ndarray, ndarray), optional
+        The scene's left and right images, which the stage checks its obstacles against
+        (on every source, the exact depth included).
 
     """
     params = params if params is not None else RoadParams()
     truth = road_truth(spec, range_m=params.road_max_range_m)
-    results = {source: RoadEstimator(params).update(depth, calibration)
+    results = {source: RoadEstimator(params).update(depth, calibration, images=images)
                for source, depth in depths.items()}
     exact = results.get('exact')
     reference = _pose_errors(exact, truth) if exact is not None else (math.nan,) * 3

@@ -344,7 +344,8 @@ def evaluate(scenes: Sequence[SuiteScene], methods: Sequence[str] = METHODS, *,
                                        weather=scene.weather, depths=depth_maps,
                                        calibration=scene.calibration, params=road_params,
                                        obstacles=scene.obstacles,
-                                       obstacle_ids=scene.obstacle_ids)
+                                       obstacle_ids=scene.obstacle_ids,
+                                       images=(scene.left, scene.right))
         if progress is not None:
             progress(index + 1, len(scenes), suite_scene.name)
     empty = np.zeros(0, np.float32)

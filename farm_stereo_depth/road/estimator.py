@@ -25,15 +25,17 @@ thread):
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 import math
 import time
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
 from ..pipeline.calibration import Calibration
 from .errors import RoadInputError
+from .evidence import face_evidence
 from .grid import occupancy_grid
 from .obstacles import (
     AZIMUTH_BIN_PX,
@@ -122,7 +124,8 @@ class RoadEstimator:
         self._rng = np.random.default_rng(self._seed)
 
     def update(self, depth_m: NDArray[np.floating], calibration: Calibration, *,
-               stamp_ns: int | None = None) -> RoadResult:
+               stamp_ns: int | None = None,
+               images: tuple[NDArray[Any], NDArray[Any]] | None = None) -> RoadResult:
         """Run the road stage on one depth map.
 
         Parameters
@@ -134,11 +137,16 @@ class RoadEstimator:
             Of the left camera.
         stamp_ns : int, optional
             The frame's stamp; without one the frame is not smoothed with the others.
+        images : (ndarray, ndarray), optional
+            The rectified left and right images the depth map was made from (RGB or grey,
+            of its size): each obstacle is checked against them (:mod:`.evidence`,
+            ``obstacle_image_check``). Without them the obstacles are not checked.
 
         Raises
         ------
         RoadInputError
-            If the depth map is not 2-D, or its principal point lies outside it.
+            If the depth map is not 2-D, its principal point lies outside it, or the images
+            are not of its size.
 
         """
         p = self.params
@@ -157,6 +165,12 @@ class RoadEstimator:
                    f'outside the {depth.shape[1]}x{depth.shape[0]} depth map: wrong calibration '
                    f'for it?')
             raise RoadInputError(msg)
+        if images is not None:
+            for side, image in zip(('left', 'right'), images, strict=True):
+                if np.shape(image)[:2] != depth.shape[:2]:
+                    msg = (f'the {side} image is {np.shape(image)}, the depth map '
+                           f'{depth.shape}: the road stage needs the pair it was made from')
+                    raise RoadInputError(msg)
         mark = time.perf_counter()
         # The plane and the profile are statistics of many points: every second sample does.
         points = depth_points(depth, calibration, stride_px=2 * p.road_sample_stride_px,
@@ -181,8 +195,16 @@ class RoadEstimator:
         self._last_plane = fit.plane
         obstacles, obstacle_points = self._obstacles(depth, origin, rotation, profile,
                                                      calibration)
-        obstacle_xy = obstacle_points.road_m[:, :2].astype(np.float64)
         mark = lap('obstacles', mark)
+        dismissed = 0
+        if images is not None and p.obstacle_image_check and obstacles:
+            kept, obstacle_points = self._check_faces(obstacles, obstacle_points, depth,
+                                                      images, calibration, origin, rotation,
+                                                      p.road_sample_stride_px)
+            dismissed = len(obstacles) - len(kept)
+            obstacles = kept
+            mark = lap('evidence', mark)
+        obstacle_xy = obstacle_points.road_m[:, :2].astype(np.float64)
         grid = occupancy_grid(depth, calibration, origin_m=origin, rotation=rotation,
                               profile=_profile_tuple(profile), obstacle_xy_m=obstacle_xy,
                               obstacle_px=obstacle_points.pixel_xy,
@@ -201,7 +223,7 @@ class RoadEstimator:
                           profile=measured, obstacles=tuple(obstacles),
                           obstacle_points=obstacle_points, grid=grid,
                           frames_tracked=self._tracked, stride_px=points.stride_px,
-                          timings_ms=timings)
+                          dismissed=dismissed, timings_ms=timings)
 
     # Steps ---------------------------------------------------------------------------------
 
@@ -321,6 +343,31 @@ class RoadEstimator:
                                      obstacle_id=cells.point_label[members],
                                      pixel_xy=pixels.astype(np.int32))
 
+    def _check_faces(self, obstacles: list[Obstacle], points: ObstaclePoints,
+                     depth: NDArray[np.floating], images: tuple[NDArray[Any], NDArray[Any]],
+                     calibration: Calibration, origin: NDArray[np.float64],
+                     rotation: NDArray[np.float64], stride_px: int) -> tuple[
+                         list[Obstacle], ObstaclePoints]:
+        """Drop the obstacles that the images explain as the ground; number the rest 1, 2..."""
+        left, right = images
+        profile_m = (self._bins.centre_m, self._bins.level_m)
+        margin = self.params.obstacle_image_margin
+        kept: list[Obstacle] = []
+        new_id = np.zeros(max((o.id for o in obstacles), default=0) + 1, np.int32)
+        for obstacle in obstacles:
+            evidence = face_evidence(left, right, depth,
+                                     points.pixel_xy[points.obstacle_id == obstacle.id],
+                                     stride_px, calibration, origin, rotation, profile_m)
+            if not evidence.is_ground(margin):
+                kept.append(replace(obstacle, id=len(kept) + 1))
+                new_id[obstacle.id] = len(kept)
+        members = new_id[points.obstacle_id] > 0
+        return kept, ObstaclePoints(
+            points_m=points.points_m[members], road_m=points.road_m[members],
+            height_m=points.height_m[members],
+            obstacle_id=new_id[points.obstacle_id[members]],
+            pixel_xy=points.pixel_xy[members])
+
     def _lost(self, reason: str, shape: tuple[int, ...], stride_px: int,
               timings: dict[str, float], start: float) -> RoadResult:
         p = self.params
@@ -379,6 +426,7 @@ def _pose(plane: Plane, fit: _Fit) -> RoadPose:
 
 
 def estimate_road(depth_m: NDArray[np.floating], calibration: Calibration,
-                  params: RoadParams | None = None) -> RoadResult:
+                  params: RoadParams | None = None, *,
+                  images: tuple[NDArray[Any], NDArray[Any]] | None = None) -> RoadResult:
     """Run the road stage once on a depth map (see :meth:`RoadEstimator.update`)."""
-    return RoadEstimator(params).update(depth_m, calibration)
+    return RoadEstimator(params).update(depth_m, calibration, images=images)

@@ -83,6 +83,14 @@ class RoadParams:
         '(and obstacle_min_height_m): a dense map smears one feature over the rows of its '
         "matching window, which far ahead stands up like a face (the support map's window is "
         '15 px; 0: off), px', low=0.0, high=200.0)
+    obstacle_image_check: bool = param_field(
+        True, "each obstacle's pixels are matched again from the rectified images, as a face "
+        '(the depth map) and as the ground at levels from -0.2 to 0.8 m about the road; what '
+        'matches as well as the ground is dropped (needs the images: the node, bag process, '
+        'pair and eval pass them)')
+    obstacle_image_margin: float = param_field(
+        0.02, 'an obstacle is kept when its correlation as a face beats its best as the '
+        'ground by more than this (normalised cross-correlation, 0..2)', low=0.0, high=2.0)
     road_grid_cell_m: float = param_field(0.1, 'cell size of the occupancy grid, m', low=0.02,
                                      high=5.0)
     road_grid_width_m: float = param_field(

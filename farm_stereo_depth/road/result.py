@@ -230,6 +230,8 @@ class RoadResult:
         Consecutive frames with a good fit, this one included (0 when lost).
     stride_px : int
         The depth map's sampling step.
+    dismissed : int
+        Obstacles the images explained as the ground (see :mod:`.evidence`), not reported.
     timings_ms : dict of str to float
         Time of each step, and ``total``.
 
@@ -245,4 +247,5 @@ class RoadResult:
     grid: RoadGrid
     frames_tracked: int
     stride_px: int
+    dismissed: int = 0
     timings_ms: dict[str, float] = field(default_factory=dict)

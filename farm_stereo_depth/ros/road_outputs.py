@@ -270,6 +270,7 @@ class RoadSummary:
     inlier_share: float
     frames_tracked: int
     time_ms: float
+    dismissed: int = 0
 
 
 def road_summary_of(result: RoadResult) -> RoadSummary:
@@ -287,7 +288,7 @@ def road_summary_of(result: RoadResult) -> RoadSummary:
         nearest_obstacle_m=min((o.distance_m for o in result.obstacles), default=nan),
         inliers=pose.inliers if pose else 0, inlier_share=pose.inlier_share if pose else nan,
         frames_tracked=int(result.frames_tracked),
-        time_ms=float(result.timings_ms.get('total', nan)))
+        time_ms=float(result.timings_ms.get('total', nan)), dismissed=int(result.dismissed))
 
 
 def road_report(summary: RoadSummary | None) -> TaskReport:
@@ -314,6 +315,7 @@ def road_report(summary: RoadSummary | None) -> TaskReport:
     report.add('Ramp grade (deg)', summary.ramp_grade_deg)
     report.add('Obstacles', summary.obstacles)
     report.add('Nearest obstacle (m)', summary.nearest_obstacle_m)
+    report.add('Obstacles dismissed as ground by the images', summary.dismissed)
     report.add('Fit inliers', summary.inliers)
     report.add('Fit inlier share', summary.inlier_share)
     report.add('Frames tracked', summary.frames_tracked)

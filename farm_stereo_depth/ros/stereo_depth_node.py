@@ -837,7 +837,8 @@ class _StereoDepth:
         result = pipeline.process(job.left_rgb, job.right_rgb, calibration)
         # The road stage on this pair's depth, in the worker: its smoothing needs the pairs
         # in order.
-        road_result = (road.update(result.depth_m, calibration, stamp_ns=job.stamp_ns)
+        road_result = (road.update(result.depth_m, calibration, stamp_ns=job.stamp_ns,
+                                   images=(job.left_rgb, job.right_rgb))
                        if road is not None else None)
         outputs = build_outputs(result, job.left_rgb, calibration, job.header, job.params)
         config = job.config

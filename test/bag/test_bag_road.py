@@ -57,15 +57,23 @@ def test_process_records_the_road_topics(drive, tmp_path):
 
 def test_road_runs_in_order_on_the_written_depth_with_workers(drive, tmp_path):
     # With two pipeline workers the road stage still sees the pairs in order, with their
-    # stamps (its smoothing needs them): running it again on the written depth, in order,
-    # gives the same figures.
+    # stamps (its smoothing needs them) and their images (it checks its obstacles against
+    # them): running it again on the written depth and the input images, in order, gives
+    # the same figures.
     from rclpy.serialization import deserialize_message
-    from sensor_msgs.msg import Image
+    from sensor_msgs.msg import CompressedImage, Image
 
+    from farm_stereo_depth.bag.make_sample import TOPIC_LEFT, TOPIC_RIGHT
     from farm_stereo_depth.bag.road import road_record
     from farm_stereo_depth.pipeline import Calibration
     from farm_stereo_depth.road import RoadEstimator
-    from farm_stereo_depth.ros.image_codec import image_msg_to_array
+    from farm_stereo_depth.ros.image_codec import compressed_msg_to_rgb8, image_msg_to_array
+
+    images: dict[tuple[str, int], np.ndarray] = {}
+    with BagReader(drive) as reader:
+        for message in reader.messages([TOPIC_LEFT, TOPIC_RIGHT]):
+            images[message.topic, header_stamp_ns(message.data)] = compressed_msg_to_rgb8(
+                deserialize_message(message.data, CompressedImage))
 
     summary = process_bag(drive, tmp_path / 'two', ProcessOptions(progress=False, report=False,
                                                                   workers=2))
@@ -73,17 +81,27 @@ def test_road_runs_in_order_on_the_written_depth_with_workers(drive, tmp_path):
                               baseline_m=0.12)
     estimator = RoadEstimator()
     again = []
+    dismissed = found_blind = 0
     with BagReader(summary.bag) as reader:
         for message in reader.messages(['/depth']):
             depth = image_msg_to_array(deserialize_message(message.data, Image))
-            result = estimator.update(depth, calibration, stamp_ns=header_stamp_ns(message.data))
+            stamp = header_stamp_ns(message.data)
+            result = estimator.update(depth, calibration, stamp_ns=stamp, images=(
+                images[TOPIC_LEFT, stamp], images[TOPIC_RIGHT, stamp]))
             again.append(road_record(result))
+            blind = RoadEstimator().update(depth, calibration)
+            dismissed += result.dismissed
+            found_blind += len(blind.obstacles)
     rows = read_frames_csv(summary.frames_csv)
     assert len(rows) == len(again) == 5
     for row, record in zip(rows, again, strict=True):
         assert float(row['pitch_deg']) == pytest.approx(record.pitch_deg, abs=1e-4)
         assert float(row['camera_height_m']) == pytest.approx(record.camera_height_m, abs=1e-5)
         assert int(row['obstacles']) == record.obstacles
+    # The sample drive has no obstacle: the images dismiss what the depth alone stands up.
+    found = sum(int(row['obstacles']) for row in rows)
+    print(f'obstacles: {found_blind} on the depth alone, {found} checked, {dismissed} dismissed')
+    assert found < found_blind and dismissed > 0
 
 
 def test_road_off_writes_no_road_topic(drive, tmp_path):

@@ -1,0 +1,284 @@
+"""The images' word on each obstacle: it must match better as a face than as the ground.
+
+Far ahead, a dense map can stand the ground up as a face. On the suite's farm roads nearly
+every false obstacle of the ``support`` map is such a piece of ground, 7-19 m ahead: its
+depth 10-50% too near and flattened over 10-60 rows (90% of them hold no sparse match, whose
+disparities are right, so nothing held the map there). The obstacle test sees only depth, and
+a flattened patch of ground is a face to it.
+
+So each obstacle is matched once more, straight from the rectified images, under two kinds of
+hypotheses for its pixels:
+
+- the face: the disparities of the depth map (what the obstacle test saw);
+- the ground: the disparities of the road's measured profile raised or lowered by each level
+  of :data:`GROUND_LEVELS_M` (ruts below the road, verges, crops and banks above it), each
+  pixel's ray cut with that surface.
+
+The score of a hypothesis is the normalised cross-correlation of the left pixels with the
+right image sampled (linearly, along the rows) at those disparities, over all the obstacle's
+pixels at once: the cameras' gain and offset drop out, and hundreds of pixels outweigh the
+noise of any one. Both images are first high-passed (grey less its Gaussian blur of
+:data:`BLUR_SIGMA_PX`): shading and the coarse texture, which match under any shift of a
+pixel or so, would otherwise lift the ground's score as much as the face's.
+
+An obstacle whose best ground scores within ``margin`` of its face is the ground and is
+dropped; one whose pixels mostly see no ground (above the horizon of every level) is kept, as
+the ground cannot explain it.
+
+Measured on the 84 pairs of the suite with the ``support`` map (and on 84 pairs of other seeds
+in brackets), at the margin of 0.02: false obstacles in the 66 farm pairs 147 -> 23
+(125 -> 18), in the 18 obstacle pairs 37 -> 6 (32 -> 4), obstacles detected 24 -> 24 of 28
+(24 -> 23 of 29); on the exact depth none is lost (28 of 28, 28 of 29 as without the check).
+On the plain grey images the false obstacles came to 18 (15), but one obstacle of the exact
+depth was lost: a low bale 11 m ahead, whose smooth hay matched the ground at 0.3 m within
+0.013. Ground at the road's own level only (no raising or lowering) left 36 of the 147;
+levels from -0.2 to 0.4 m left 23; a free grade of +-0.2 for the ground removed the false
+obstacles but also 20 of 49 true ones (a steep enough slope fits a face to within the
+disparity noise far ahead).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import cv2
+import numpy as np
+from numpy.typing import NDArray
+
+from ..pipeline.calibration import Calibration
+
+__all__ = ['BLUR_SIGMA_PX', 'GROUND_LEVELS_M', 'MAX_PIXELS', 'FaceEvidence', 'face_evidence',
+           'grey_u8', 'texture_image']
+
+#: The high pass: grey less its Gaussian blur of this sigma, px, over 3 sigma either side.
+BLUR_SIGMA_PX = 2.0
+_BLUR_RADIUS_PX = 6
+#: Levels of the ground hypotheses about the road's measured profile, m.
+GROUND_LEVELS_M = np.round(np.arange(-0.2, 0.8 + 1e-9, 0.05), 2)
+#: An obstacle's pixels are thinned to at most this many (evenly, in their order).
+MAX_PIXELS = 1024
+#: Fewest pixels seeing both the face and the ground for a judgement (fewer: kept).
+MIN_PIXELS = 30
+#: A ground level is scored only when it sees this share of the pixels (the rest lies above
+#: its horizon or off the right image).
+MIN_SEEN_SHARE = 0.9
+#: Rounds of cutting a ray with the raised profile (the profile is gentle: three settle it).
+_ROUNDS = 3
+
+
+@dataclass(frozen=True)
+class FaceEvidence:
+    """The scores of one obstacle's pixels.
+
+    Attributes
+    ----------
+    face : float
+        Correlation under the depth map's disparities (NaN: too few pixels see the ground).
+    ground : float
+        The best correlation under the ground's (NaN: no level seen by enough pixels).
+    level_m : float
+        The ground level that scored best.
+    pixels : int
+        Pixels scored.
+
+    """
+
+    face: float
+    ground: float
+    level_m: float
+    pixels: int
+
+    def is_ground(self, margin: float) -> bool:
+        """Whether the ground explains the images within ``margin`` of the face."""
+        return bool(np.isfinite(self.ground) and np.isfinite(self.face)
+                    and self.face - self.ground <= margin)
+
+
+def grey_u8(image: NDArray[Any]) -> NDArray[np.uint8]:
+    """Return the image in grey, uint8 (RGB as OpenCV weighs it; RGBA without its alpha)."""
+    array = np.asarray(image)
+    if array.ndim == 3:
+        array = cv2.cvtColor(np.ascontiguousarray(array[:, :, :3]), cv2.COLOR_RGB2GRAY)
+    return np.asarray(array, np.uint8)
+
+
+def texture_image(image: NDArray[np.uint8] | NDArray[np.floating]) -> NDArray[np.float32]:
+    """Return the image as float32 grey (as :func:`grey_u8`), less its Gaussian blur."""
+    array = np.asarray(image)
+    grey = np.asarray(grey_u8(array) if array.ndim == 3 else array, np.float32)
+    size = 2 * _BLUR_RADIUS_PX + 1
+    return np.asarray(grey - cv2.GaussianBlur(grey, (size, size), BLUR_SIGMA_PX), np.float32)
+
+
+def ground_disparity(calibration: Calibration, origin_m: NDArray[np.float64],
+                     rotation: NDArray[np.float64], profile_m: tuple[NDArray[np.float64],
+                                                                     NDArray[np.float64]],
+                     u_px: NDArray[np.floating], v_px: NDArray[np.floating],
+                     levels_m: NDArray[np.floating]) -> NDArray[np.float64]:
+    """Disparity of each pixel's ray cut with the profile raised by each level.
+
+    Parameters
+    ----------
+    calibration : Calibration
+        Of the rectified left camera.
+    origin_m, rotation : ndarray
+        The road frame in the optical frame (:meth:`Plane.frame`).
+    profile_m : (ndarray, ndarray)
+        Forward distances and measured heights of the profile's bins (NaN: unseen); with fewer
+        than two seen, the road plane.
+    u_px, v_px : ndarray, shape (N,)
+        The pixels.
+    levels_m : ndarray, shape (L,)
+        Heights of the surfaces above the profile.
+
+    Returns
+    -------
+    ndarray of float64, shape (L, N)
+        NaN where the ray does not reach the surface ahead.
+
+    """
+    ray = np.stack([(np.asarray(u_px, np.float64) - calibration.cx_px) / calibration.fx_px,
+                    (np.asarray(v_px, np.float64) - calibration.cy_px) / calibration.fy_px,
+                    np.ones(len(u_px))], axis=1)
+    along = ray @ rotation  # each ray's forward, left, up per metre of depth
+    base = rotation.T @ origin_m
+    distance, height = profile_m
+    seen = np.isfinite(height)
+    levels = np.asarray(levels_m, np.float64)[:, None]
+    up = np.broadcast_to(levels, (levels.shape[0], ray.shape[0])).copy()
+    with np.errstate(divide='ignore', invalid='ignore'):
+        for _ in range(_ROUNDS):
+            depth = (up + base[2]) / along[:, 2]
+            if seen.sum() < 2:
+                break
+            forward = depth * along[:, 0] - base[0]
+            up = np.interp(forward, distance[seen], height[seen]) + levels
+        depth[~(depth > 0)] = np.nan
+        disparity: NDArray[np.float64] = (calibration.focal_baseline_px_m / depth
+                                          + calibration.disparity_offset_px)
+    return disparity
+
+
+def _sample_rows(grey: NDArray[np.float32], x: NDArray[np.float64], rows: NDArray[np.intp],
+                 valid: NDArray[np.bool_]) -> NDArray[np.float64]:
+    """Linear samples of ``grey`` at columns ``x`` (any shape, last axis as ``rows``).
+
+    NaN where not ``valid`` or off ``grey``.
+    """
+    width = grey.shape[1]
+    with np.errstate(invalid='ignore'):
+        left = np.floor(x)
+        inside = valid & np.isfinite(x) & (left >= 0) & (left <= width - 2)
+    column = np.where(inside, left, 0).astype(np.intp)
+    share = np.where(inside, x - left, 0.0)
+    rows_b = np.broadcast_to(rows, x.shape)
+    value = (1.0 - share) * grey[rows_b, column] + share * grey[rows_b, column + 1]
+    return np.where(inside, value, np.nan)
+
+
+def _correlation(left: NDArray[np.float64], right: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Normalised cross-correlation of ``left`` (N,) with each row of ``right`` (L, N).
+
+    Over the pixels each row sees (finite); NaN for a row that sees fewer than
+    :data:`MIN_SEEN_SHARE` of them.
+    """
+    seen = np.isfinite(right)
+    count = seen.sum(axis=1)
+    a = np.where(seen, left[None, :], 0.0)
+    b = np.where(seen, right, 0.0)
+    with np.errstate(divide='ignore', invalid='ignore'):
+        a = a - a.sum(axis=1, keepdims=True) / count[:, None]
+        b = b - b.sum(axis=1, keepdims=True) / count[:, None]
+        a, b = np.where(seen, a, 0.0), np.where(seen, b, 0.0)
+        score = (a * b).sum(axis=1) / np.sqrt((a * a).sum(axis=1) * (b * b).sum(axis=1) + 1e-9)
+    return np.where(count >= MIN_SEEN_SHARE * left.shape[0], score, np.nan)
+
+
+#: Rows and columns of margin around a crop for its blur, so that a crop's blur inside equals
+#: the whole image's.
+_BLUR_PAD_PX = _BLUR_RADIUS_PX + 1
+
+
+def _texture_crop(image: NDArray[Any], rows: tuple[int, int],
+                  columns: tuple[int, int]) -> tuple[NDArray[np.float32], int, int]:
+    """:func:`texture_image` of a crop of ``image`` (its values equal the whole image's).
+
+    Returns the crop's texture and its first row and column in the image.
+    """
+    height, width = np.shape(image)[:2]
+    top, left = max(rows[0] - _BLUR_PAD_PX, 0), max(columns[0] - _BLUR_PAD_PX, 0)
+    bottom = min(rows[1] + _BLUR_PAD_PX, height)
+    right = min(columns[1] + _BLUR_PAD_PX, width)
+    return texture_image(np.asarray(image)[top:bottom, left:right]), top, left
+
+
+def face_evidence(left_image: NDArray[Any], right_image: NDArray[Any],
+                  depth_m: NDArray[np.floating], pixel_xy: NDArray[np.integer],
+                  stride_px: int, calibration: Calibration, origin_m: NDArray[np.float64],
+                  rotation: NDArray[np.float64],
+                  profile_m: tuple[NDArray[np.float64], NDArray[np.float64]],
+                  levels_m: NDArray[np.floating] = GROUND_LEVELS_M) -> FaceEvidence:
+    """Score one obstacle as a face and as the ground (see the module's docstring).
+
+    Parameters
+    ----------
+    left_image, right_image : ndarray, shape (H, W) or (H, W, 3)
+        The rectified pair the depth map was made from (RGB or grey). Only the crops around
+        the obstacle's pixels are high-passed (:func:`texture_image`).
+    depth_m : ndarray, shape (H, W)
+        The depth map.
+    pixel_xy : ndarray of int, shape (N, 2)
+        The obstacle's sampled pixels; each stands for the ``stride_px`` square it starts.
+    stride_px : int
+        The depth map's sampling step of ``pixel_xy``.
+    calibration : Calibration
+        Of the rectified left camera.
+    origin_m, rotation : ndarray
+        The road frame.
+    profile_m : (ndarray, ndarray)
+        The profile's bins: forward distances and measured heights.
+    levels_m : ndarray
+        The ground levels tried.
+
+    """
+    height, width = depth_m.shape
+    step = max(int(stride_px), 1)
+    dy, dx = np.divmod(np.arange(step * step), step)
+    xs = (pixel_xy[:, 0:1] + dx[None, :]).ravel()
+    ys = (pixel_xy[:, 1:2] + dy[None, :]).ravel()
+    inside = (xs < width) & (ys < height)
+    xs, ys = xs[inside], ys[inside]
+    if xs.size > MAX_PIXELS:
+        pick = np.linspace(0, xs.size - 1, MAX_PIXELS).astype(np.intp)
+        xs, ys = xs[pick], ys[pick]
+    depth = np.asarray(depth_m[ys, xs], np.float64)
+    with np.errstate(divide='ignore', invalid='ignore'):
+        face = calibration.focal_baseline_px_m / depth + calibration.disparity_offset_px
+    levels = np.asarray(levels_m, np.float64)
+    ground = ground_disparity(calibration, origin_m, rotation, profile_m, xs, ys,
+                              np.concatenate([[0.0], levels]))
+    usable = np.isfinite(face) & (depth > 0) & np.isfinite(ground[0])
+    if usable.sum() < MIN_PIXELS:
+        return FaceEvidence(np.nan, np.nan, np.nan, int(usable.sum()))
+    xs, ys, face, ground = xs[usable], ys[usable], face[usable], ground[1:, usable]
+    rows = (int(ys.min()), int(ys.max()) + 1)
+    left_tex, top, first = _texture_crop(left_image, rows, (int(xs.min()), int(xs.max()) + 1))
+    left = left_tex[ys - top, xs - first].astype(np.float64)
+    x_right = np.concatenate([(xs - face)[None, :], xs - ground])
+    with np.errstate(invalid='ignore'):
+        low = np.nanmin(x_right) if np.isfinite(x_right).any() else 0.0
+        high = np.nanmax(x_right) if np.isfinite(x_right).any() else 0.0
+    columns = (max(int(np.floor(max(low, -1.0))), 0), min(int(np.ceil(min(high, width))) + 2,
+                                                          width))
+    right_tex, top_r, first_r = _texture_crop(right_image, rows, columns)
+    # Columns outside the crop (beyond the image) sample nothing: NaN, as off the image.
+    right = _sample_rows(right_tex, x_right - first_r, (ys - top_r).astype(np.intp),
+                         valid=(x_right >= 0) & (x_right <= width - 1))
+    scores = _correlation(left, right)
+    face_score, ground_scores = scores[0], scores[1:]
+    if not np.isfinite(ground_scores).any():
+        return FaceEvidence(float(face_score), np.nan, np.nan, int(xs.size))
+    best = int(np.nanargmax(ground_scores))
+    return FaceEvidence(float(face_score), float(ground_scores[best]), float(levels[best]),
+                        int(xs.size))

@@ -1,0 +1,124 @@
+"""The check of each obstacle against the images: ground stood up by the depth is dismissed."""
+
+import numpy as np
+import pytest
+
+from farm_stereo_depth.road import RoadEstimator, RoadInputError, RoadParameterError, RoadParams
+from farm_stereo_depth.road.evidence import (
+    FaceEvidence,
+    ground_disparity,
+    texture_image,
+)
+from farm_stereo_depth.synthetic import SceneSpec, render_scene
+
+from .conftest import CALIBRATION, Road, depth_map
+
+
+@pytest.fixture(scope='module')
+def farm_scene():
+    return render_scene(SceneSpec(road='straight', weather='cloudy', seed=7))
+
+
+@pytest.fixture(scope='module')
+def obstacle_scene():
+    return render_scene(SceneSpec(road='straight', weather='cloudy', seed=4, obstacles=5))
+
+
+def _stand_up(depth, near_m, far_m):
+    """Put the ground between near_m and far_m in the middle of the view at near_m: a wall."""
+    depth = depth.copy()
+    middle = slice(depth.shape[1] // 2 - 60, depth.shape[1] // 2 + 60)
+    patch = depth[:, middle]
+    patch[(patch > near_m) & (patch < far_m)] = near_m
+    depth[:, middle] = patch
+    return depth
+
+
+def test_ground_stood_up_by_a_wrong_depth_is_dismissed_by_the_images(farm_scene):
+    depth = _stand_up(farm_scene.depth_gt_m, 11.0, 17.0)
+    blind = RoadEstimator().update(depth, farm_scene.calibration)
+    assert len(blind.obstacles) == 1  # the depth alone sees a face 11 m ahead
+    assert blind.obstacles[0].distance_m == pytest.approx(11.0, abs=0.5)
+    checked = RoadEstimator().update(depth, farm_scene.calibration,
+                                     images=(farm_scene.left, farm_scene.right))
+    assert checked.obstacles == () and checked.dismissed == 1
+    assert checked.obstacle_points.pixel_xy.shape == (0, 2)
+    assert 'evidence' in checked.timings_ms
+    # Off, the check leaves the face; on the exact depth there is nothing to dismiss.
+    off = RoadEstimator(RoadParams(obstacle_image_check=False)).update(
+        depth, farm_scene.calibration, images=(farm_scene.left, farm_scene.right))
+    assert len(off.obstacles) == 1 and off.dismissed == 0
+    exact = RoadEstimator().update(farm_scene.depth_gt_m, farm_scene.calibration,
+                                   images=(farm_scene.left, farm_scene.right))
+    assert exact.obstacles == () and exact.dismissed == 0
+
+
+def test_real_obstacles_stand_the_check_and_are_numbered_afresh(obstacle_scene):
+    scene = obstacle_scene
+    blind = RoadEstimator().update(scene.depth_gt_m, scene.calibration)
+    assert len(blind.obstacles) >= 3
+    checked = RoadEstimator().update(scene.depth_gt_m, scene.calibration,
+                                     images=(scene.left, scene.right))
+    assert checked.dismissed == 0
+    assert [o.forward_m for o in checked.obstacles] == [o.forward_m for o in blind.obstacles]
+    # Grey images are as good as RGB (the bag tools pass grey).
+    grey = RoadEstimator().update(
+        scene.depth_gt_m, scene.calibration,
+        images=tuple(np.asarray(img.mean(axis=2), np.uint8) for img in (scene.left, scene.right)))
+    assert len(grey.obstacles) == len(blind.obstacles)
+    # With a wall of ground among them, the wall goes and the others keep ids 1, 2, ...
+    depth = _stand_up(scene.depth_gt_m, 11.0, 17.0)
+    walled = RoadEstimator().update(depth, scene.calibration, images=(scene.left, scene.right))
+    ids = [o.id for o in walled.obstacles]
+    assert ids == list(range(1, len(ids) + 1))
+    assert set(np.unique(walled.obstacle_points.obstacle_id)) <= set(ids)
+
+
+def test_the_ground_hypothesis_is_the_road_itself_on_a_known_plane():
+    road = Road(height_m=1.3, pitch_deg=12.0, roll_deg=2.0)
+    depth = depth_map(road)
+    from farm_stereo_depth.road import estimate_road
+    result = estimate_road(depth, CALIBRATION)
+    origin, rotation = result.frame_pose.frame()
+    v, u = np.nonzero(np.isfinite(depth) & (depth < 30.0))
+    pick = slice(None, None, 97)
+    u, v = u[pick], v[pick]
+    levels = np.array([0.0, 0.5])
+    flat = (np.array([5.0, 15.0]), np.array([np.nan, np.nan]))  # no profile: the plane
+    disparity = ground_disparity(CALIBRATION, origin, rotation, flat, u, v, levels)
+    truth = CALIBRATION.focal_baseline_px_m / depth[v, u]
+    np.testing.assert_allclose(disparity[0], truth, rtol=2e-3)
+    assert (disparity[1] > disparity[0]).all()  # a raised ground is nearer
+
+
+def test_texture_is_the_high_pass_of_grey():
+    rng = np.random.default_rng(0)
+    image = rng.integers(0, 256, (60, 80, 3), dtype=np.uint8)
+    texture = texture_image(image)
+    assert texture.shape == (60, 80) and texture.dtype == np.float32
+    assert abs(float(texture.mean())) < 2.0  # shading gone
+    flat = texture_image(np.full((40, 40), 120, np.uint8))
+    np.testing.assert_allclose(flat, 0.0, atol=1e-4)
+
+
+def test_evidence_judgement():
+    assert FaceEvidence(0.95, 0.94, 0.1, 500).is_ground(0.02)
+    assert not FaceEvidence(0.95, 0.90, 0.1, 500).is_ground(0.02)
+    assert not FaceEvidence(np.nan, np.nan, np.nan, 10).is_ground(0.02)  # too few: kept
+    assert not FaceEvidence(0.9, np.nan, np.nan, 500).is_ground(0.02)  # no ground seen: kept
+
+
+@pytest.mark.parametrize('changes', [{'obstacle_image_margin': -0.1},
+                                     {'obstacle_image_margin': 3.0},
+                                     {'obstacle_image_margin': 'small'},
+                                     {'obstacle_image_check': 'yes'}])
+def test_bad_image_check_parameters_are_refused(changes):
+    with pytest.raises(RoadParameterError):
+        RoadParams().with_changes(**changes)
+
+
+def test_images_of_another_size_are_refused(farm_scene):
+    small = farm_scene.left[::2, ::2]
+    with pytest.raises(RoadInputError, match='the left image is'):
+        RoadEstimator().update(farm_scene.depth_gt_m, farm_scene.calibration,
+                               images=(small, farm_scene.right))
