@@ -46,7 +46,9 @@ import cv2
 import numpy as np
 from numpy.typing import NDArray
 
+from ..pipeline import kernels
 from ..pipeline.calibration import Calibration
+from .kernels import face_scores_kernel
 
 __all__ = ['BLUR_SIGMA_PX', 'GROUND_LEVELS_M', 'MAX_PIXELS', 'FaceEvidence', 'face_evidence',
            'grey_u8', 'texture_image']
@@ -114,7 +116,7 @@ def texture_image(image: NDArray[np.uint8] | NDArray[np.floating]) -> NDArray[np
 def ground_disparity(calibration: Calibration, origin_m: NDArray[np.float64],
                      rotation: NDArray[np.float64], profile_m: tuple[NDArray[np.float64],
                                                                      NDArray[np.float64]],
-                     u_px: NDArray[np.floating], v_px: NDArray[np.floating],
+                     u_px: NDArray[Any], v_px: NDArray[Any],
                      levels_m: NDArray[np.floating]) -> NDArray[np.float64]:
     """Disparity of each pixel's ray cut with the profile raised by each level.
 
@@ -154,7 +156,7 @@ def ground_disparity(calibration: Calibration, origin_m: NDArray[np.float64],
                 break
             forward = depth * along[:, 0] - base[0]
             up = np.interp(forward, distance[seen], height[seen]) + levels
-        depth[~(depth > 0)] = np.nan
+        depth[~((depth > 0) & (depth < np.inf))] = np.nan  # no cut ahead: parallel or behind
         disparity: NDArray[np.float64] = (calibration.focal_baseline_px_m / depth
                                           + calibration.disparity_offset_px)
     return disparity
@@ -256,29 +258,82 @@ def face_evidence(left_image: NDArray[Any], right_image: NDArray[Any],
     with np.errstate(divide='ignore', invalid='ignore'):
         face = calibration.focal_baseline_px_m / depth + calibration.disparity_offset_px
     levels = np.asarray(levels_m, np.float64)
-    ground = ground_disparity(calibration, origin_m, rotation, profile_m, xs, ys,
-                              np.concatenate([[0.0], levels]))
-    usable = np.isfinite(face) & (depth > 0) & np.isfinite(ground[0])
+    road = ground_disparity(calibration, origin_m, rotation, profile_m, xs, ys, np.zeros(1))[0]
+    usable = np.isfinite(face) & (depth > 0) & np.isfinite(road)
     if usable.sum() < MIN_PIXELS:
         return FaceEvidence(np.nan, np.nan, np.nan, int(usable.sum()))
-    xs, ys, face, ground = xs[usable], ys[usable], face[usable], ground[1:, usable]
+    xs, ys, face = xs[usable], ys[usable], face[usable]
     rows = (int(ys.min()), int(ys.max()) + 1)
     left_tex, top, first = _texture_crop(left_image, rows, (int(xs.min()), int(xs.max()) + 1))
     left = left_tex[ys - top, xs - first].astype(np.float64)
-    x_right = np.concatenate([(xs - face)[None, :], xs - ground])
-    with np.errstate(invalid='ignore'):
-        low = np.nanmin(x_right) if np.isfinite(x_right).any() else 0.0
-        high = np.nanmax(x_right) if np.isfinite(x_right).any() else 0.0
-    columns = (max(int(np.floor(max(low, -1.0))), 0), min(int(np.ceil(min(high, width))) + 2,
-                                                          width))
-    right_tex, top_r, first_r = _texture_crop(right_image, rows, columns)
-    # Columns outside the crop (beyond the image) sample nothing: NaN, as off the image.
-    right = _sample_rows(right_tex, x_right - first_r, (ys - top_r).astype(np.intp),
-                         valid=(x_right >= 0) & (x_right <= width - 1))
-    scores = _correlation(left, right)
+    # The right image from its first column to the pixels': every disparity samples inside.
+    right_tex, top_r, first_r = _texture_crop(right_image, rows, (0, int(xs.max()) + 2))
+    pixels = _Pixels(xs, ys, (ys - top_r).astype(np.intp), face, left, right_tex, first_r,
+                     width)
+    if kernels.enabled():
+        scores = _scores_compiled(pixels, calibration, origin_m, rotation, profile_m, levels)
+    else:
+        scores = face_scores_numpy(pixels, calibration, origin_m, rotation, profile_m, levels)
     face_score, ground_scores = scores[0], scores[1:]
     if not np.isfinite(ground_scores).any():
         return FaceEvidence(float(face_score), np.nan, np.nan, int(xs.size))
     best = int(np.nanargmax(ground_scores))
     return FaceEvidence(float(face_score), float(ground_scores[best]), float(levels[best]),
                         int(xs.size))
+
+
+@dataclass(frozen=True)
+class _Pixels:
+    """An obstacle's scored pixels and what their scores are made of.
+
+    ``xs``, ``ys``: image columns and rows; ``rows``: rows of ``right`` (a crop of the right
+    texture whose first column is the image's ``first``); ``face``: the depth map's
+    disparities; ``left``: the left texture at the pixels; ``width``: the image's.
+    """
+
+    xs: NDArray[np.int64]
+    ys: NDArray[np.int64]
+    rows: NDArray[np.intp]
+    face: NDArray[np.float64]
+    left: NDArray[np.float64]
+    right: NDArray[np.float32]
+    first: int
+    width: int
+
+
+def face_scores_numpy(pixels: _Pixels, calibration: Calibration, origin_m: NDArray[np.float64],
+                      rotation: NDArray[np.float64],
+                      profile_m: tuple[NDArray[np.float64], NDArray[np.float64]],
+                      levels: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Return the correlations of the face (first) and of each ground level (the reference)."""
+    ground = ground_disparity(calibration, origin_m, rotation, profile_m, pixels.xs,
+                              pixels.ys, levels)
+    x_right = np.concatenate([(pixels.xs - pixels.face)[None, :], pixels.xs - ground])
+    right = _sample_rows(pixels.right, x_right - pixels.first, pixels.rows,
+                         valid=(x_right >= 0) & (x_right <= pixels.width - 1))
+    return _correlation(pixels.left, right)
+
+
+def _scores_compiled(pixels: _Pixels, calibration: Calibration, origin_m: NDArray[np.float64],
+                     rotation: NDArray[np.float64],
+                     profile_m: tuple[NDArray[np.float64], NDArray[np.float64]],
+                     levels: NDArray[np.float64]) -> NDArray[np.float64]:
+    """:func:`face_scores_numpy` by :func:`.kernels.face_scores_kernel`."""
+    ray = np.stack([(pixels.xs - calibration.cx_px) / calibration.fx_px,
+                    (pixels.ys - calibration.cy_px) / calibration.fy_px,
+                    np.ones(pixels.xs.shape[0])], axis=1)
+    along = np.ascontiguousarray(ray @ rotation)
+    base = rotation.T @ origin_m
+    distance, height = profile_m
+    seen = np.isfinite(height)
+    c = np.array([calibration.focal_baseline_px_m, calibration.disparity_offset_px,
+                  float(pixels.width), float(pixels.first), float(_ROUNDS), MIN_SEEN_SHARE])
+    scores = np.empty(levels.shape[0] + 1)
+    face_scores_kernel(np.ascontiguousarray(pixels.left, np.float64), pixels.right,
+                       np.ascontiguousarray(pixels.xs, np.int64),
+                       np.ascontiguousarray(pixels.rows, np.int64),
+                       np.ascontiguousarray(pixels.face, np.float64), along, base,
+                       np.ascontiguousarray(distance[seen], np.float64),
+                       np.ascontiguousarray(height[seen], np.float64),
+                       np.ascontiguousarray(levels, np.float64), c, scores)
+    return scores

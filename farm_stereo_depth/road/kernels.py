@@ -1,10 +1,15 @@
-"""The compiled pass over the depth map (see :func:`.obstacles.point_pass_numpy`).
+"""The road stage's compiled kernels, each beside its numpy reference.
 
-One loop over the sampled pixels, column by column and each from the top down, does what the
-numpy reference does in some thirty passes over arrays of 50000 points: back-projection into
-the road frame, the height above the profile, the limits, the polar-grid cell, the runs and
-each run's top and bottom. The arithmetic is the reference's, in the same float32 and float64
-steps, so that the two agree point for point (the tests compare them).
+The pass over the depth map (:func:`point_pass_kernel`, see
+:func:`.obstacles.point_pass_numpy`): one loop over the sampled pixels, column by column and
+each from the top down, does what the numpy reference does in some thirty passes over arrays
+of 50000 points: back-projection into the road frame, the height above the profile, the
+limits, the polar-grid cell, the runs and each run's top and bottom. The arithmetic is the
+reference's, in the same float32 and float64 steps, so that the two agree point for point
+(the tests compare them). The others: the free cells of the grid, the corridor's moments, the
+profile's bin levels, and the scores of an obstacle's pixels as a face and as the ground
+(:func:`face_scores_kernel`: one loop per hypothesis, summing the correlation's terms, where
+the reference builds arrays of levels x pixels).
 """
 
 from __future__ import annotations
@@ -16,8 +21,8 @@ from numpy.typing import NDArray
 
 from ..pipeline.kernels.jit import compiled
 
-__all__ = ['bin_levels_kernel', 'corridor_moments_kernel', 'free_cells_kernel',
-           'point_pass_kernel']
+__all__ = ['bin_levels_kernel', 'corridor_moments_kernel', 'face_scores_kernel',
+           'free_cells_kernel', 'point_pass_kernel']
 
 
 @compiled
@@ -319,3 +324,90 @@ def bin_levels_kernel(x: NDArray[np.float64], z: NDArray[np.float64], start: flo
         known_x[known] = position[b]
         known_z[known] = level[b]
         known += 1
+
+
+@compiled
+def _interp(x: float, xp: NDArray[np.float64], fp: NDArray[np.float64]) -> float:
+    """np.interp of one value (``xp`` increasing, at least two)."""
+    if x != x:
+        return math.nan
+    last = xp.shape[0] - 1
+    if x <= xp[0]:
+        return float(fp[0])
+    if x >= xp[last]:
+        return float(fp[last])
+    low, high = 0, last
+    while high - low > 1:
+        middle = (low + high) // 2
+        if xp[middle] <= x:
+            low = middle
+        else:
+            high = middle
+    slope = (fp[high] - fp[low]) / (xp[high] - xp[low])
+    return float(slope * (x - xp[low]) + fp[low])
+
+
+@compiled
+def face_scores_kernel(left: NDArray[np.float64], right: NDArray[np.float32],
+                       xs: NDArray[np.int64], rows: NDArray[np.int64],
+                       face: NDArray[np.float64], along: NDArray[np.float64],
+                       base: NDArray[np.float64], distance: NDArray[np.float64],
+                       height: NDArray[np.float64], levels: NDArray[np.float64],
+                       c: NDArray[np.float64], scores: NDArray[np.float64]) -> None:
+    """Score the face and each ground level (see :func:`.evidence.face_evidence_numpy`).
+
+    ``left``: the left texture at the pixels; ``right``: the right texture's crop, whose rows
+    ``rows`` are the pixels' and whose first column is ``c[3]`` of the image; ``xs``: the
+    pixels' image columns; ``along``: each pixel's ray per metre of depth in the road frame;
+    ``base``: the camera in it (``rotation.T @ origin``); ``distance``, ``height``: the
+    profile's seen bins. ``c``: focal_baseline, disparity offset, image width, crop's first
+    column, rounds, share seen. ``scores[0]`` is the face's, ``scores[1 + k]`` level k's (NaN
+    when fewer than the share of the pixels see it).
+    """
+    n = xs.shape[0]
+    focal_baseline, offset, width, first = c[0], c[1], c[2], c[3]
+    rounds, share = int(c[4]), c[5]
+    crop_width = right.shape[1]
+    use_profile = distance.shape[0] >= 2
+    for k in range(levels.shape[0] + 1):
+        count = 0
+        sa = sb = saa = sbb = sab = 0.0
+        for i in range(n):
+            if k == 0:
+                d = face[i]
+            else:
+                level = levels[k - 1]
+                up = level
+                depth = math.nan
+                for _ in range(rounds):
+                    depth = (up + base[2]) / along[i, 2] if along[i, 2] != 0.0 else math.nan
+                    if not use_profile:
+                        break
+                    forward = depth * along[i, 0] - base[0]
+                    up = _interp(forward, distance, height) + level
+                if not (depth > 0 and depth < math.inf):
+                    continue
+                d = focal_baseline / depth + offset
+            x = xs[i] - d
+            if not (x >= 0.0 and x <= width - 1):
+                continue
+            xc = x - first
+            column = math.floor(xc)
+            if column < 0 or column > crop_width - 2:
+                continue
+            t = xc - column
+            j = int(column)
+            b = (1.0 - t) * right[rows[i], j] + t * right[rows[i], j + 1]
+            a = left[i]
+            count += 1
+            sa += a
+            sb += b
+            saa += a * a
+            sbb += b * b
+            sab += a * b
+        if count < share * n or count == 0:
+            scores[k] = math.nan
+            continue
+        va = saa - sa * sa / count
+        vb = sbb - sb * sb / count
+        scores[k] = (sab - sa * sb / count) / math.sqrt(va * vb + 1e-9)

@@ -89,3 +89,35 @@ def test_bin_levels_kernel_is_the_reference(monkeypatch, seed):
     assert (compiled.points > 0).sum() >= 18
     for a, b in zip(compiled, reference, strict=True):
         assert np.array_equal(a, b, equal_nan=True)
+
+
+@pytest.mark.parametrize('profile', ['measured', 'plane'])
+def test_face_scores_kernel_is_the_reference(monkeypatch, profile):
+    # Every obstacle of an obstacle scene and a wall of ground, scored by the kernel and by
+    # numpy: the same correlations (one pass of sums against two: to 1e-9).
+    from farm_stereo_depth.road import evidence
+    from farm_stereo_depth.synthetic import SceneSpec, render_scene
+
+    scene = render_scene(SceneSpec(road='curve', weather='sunny', seed=11, obstacles=5))
+    depth = scene.depth_gt_m.copy()
+    middle = depth[:, 260:380]
+    middle[(middle > 11.0) & (middle < 17.0)] = 11.0
+    calls = []
+    original = evidence._scores_compiled
+
+    def both(pixels, calibration, origin, rotation, profile_m, levels):
+        if profile == 'plane':
+            profile_m = (profile_m[0], np.full_like(profile_m[1], np.nan))
+        compiled = original(pixels, calibration, origin, rotation, profile_m, levels)
+        reference = evidence.face_scores_numpy(pixels, calibration, origin, rotation,
+                                               profile_m, levels)
+        calls.append((compiled, reference))
+        return compiled
+
+    monkeypatch.setattr(evidence, '_scores_compiled', both)
+    result = RoadEstimator().update(depth, scene.calibration, images=(scene.left, scene.right))
+    assert len(calls) == len(result.obstacles) + result.dismissed >= 3
+    for compiled, reference in calls:
+        assert np.array_equal(np.isnan(compiled), np.isnan(reference))
+        np.testing.assert_allclose(compiled, reference, rtol=1e-9, atol=1e-9, equal_nan=True)
+        assert np.isfinite(reference).sum() > 5
