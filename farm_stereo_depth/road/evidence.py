@@ -59,7 +59,7 @@ _BLUR_RADIUS_PX = 6
 #: Levels of the ground hypotheses about the road's measured profile, m.
 GROUND_LEVELS_M = np.round(np.arange(-0.2, 0.8 + 1e-9, 0.05), 2)
 #: An obstacle's pixels are thinned to at most this many (evenly, in their order).
-MAX_PIXELS = 1024
+MAX_PIXELS = 512
 #: Fewest pixels seeing both the face and the ground for a judgement (fewer: kept).
 MIN_PIXELS = 30
 #: A ground level is scored only when it sees this share of the pixels (the rest lies above
