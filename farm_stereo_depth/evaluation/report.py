@@ -91,11 +91,13 @@ _DENSE_EVERY_TEXT = (
 
 
 def _obstacle_rows(summaries: Sequence[Summary]) -> list[str]:
-    header = ['method', 'matches within 1 px %', 'on obstacles: within 1 px %',
+    header = ['method', 'matches within 1 px %', 'within 1 px, 1 px of position %',
+              'on obstacles: within 1 px %',
               'near discontinuities: within 1 px %', 'kept matches on occluded pixels %',
               'obstacle pixels: density %', 'obstacle pixels: > 1 px %',
               'obstacle pixels: > 2 px %']
-    rows = [[s.method, _pct(s.accuracy.get(1.0, math.nan)), _pct(s.obstacle_accuracy),
+    rows = [[s.method, _pct(s.accuracy.get(1.0, math.nan)), _pct(s.placed_accuracy),
+             _pct(s.obstacle_accuracy),
              _pct(s.edge_accuracy), _pct(s.matches_occluded), _pct(s.dense_obstacles_density, 1),
              _pct(s.dense_obstacles_bad_1px), _pct(s.dense_obstacles_bad_2px)]
             for s in summaries]

@@ -62,6 +62,11 @@ class SparseRegions:
         Matches within 10 px of a depth discontinuity.
     near_edges_within_1px : float
         Share of those within 1 px (NaN without any).
+    placed_within_1px : float
+        Share of the judged matches within 1 px of the truth at their point or at a point up to
+        :data:`PLACE_TOLERANCE_PX` away in x and y: right but for where the feature sits, as
+        a corner on an object's outline sits up to a pixel over the background or the sky
+        beside it (NaN without matches). Reported beside the strict figure, not instead.
 
     """
 
@@ -71,6 +76,11 @@ class SparseRegions:
     obstacle_within_1px: float
     near_edges: int
     near_edges_within_1px: float
+    placed_within_1px: float = math.nan
+
+
+#: How far a match may sit from the point whose truth it has, for ``placed_within_1px``, px.
+PLACE_TOLERANCE_PX = 1.0
 
 
 @dataclass(frozen=True)
@@ -217,6 +227,13 @@ def _sparse_regions(scene: StereoScene, left_xy: NDArray[np.float32],
         right = np.abs(np.asarray(disparity_px, np.float64) - truth) <= 1.0
     on_obstacles = scene.obstacle_ids[rows, cols] >= 0
     near = edges[rows, cols]
+    judged = np.isfinite(truth) & np.isfinite(np.asarray(disparity_px, np.float64))
+    nearest = np.full(xy.shape[0], np.inf)
+    for dx in (-PLACE_TOLERANCE_PX, 0.0, PLACE_TOLERANCE_PX):
+        for dy in (-PLACE_TOLERANCE_PX, 0.0, PLACE_TOLERANCE_PX):
+            beside = sample_at(scene.disparity_any_px, xy + np.array([dx, dy]))
+            with np.errstate(invalid='ignore'):
+                nearest = np.fmin(nearest, np.abs(np.asarray(disparity_px, np.float64) - beside))
 
     def share(flags: NDArray[np.bool_]) -> float:
         return float(np.mean(flags)) if flags.size else math.nan
@@ -224,7 +241,8 @@ def _sparse_regions(scene: StereoScene, left_xy: NDArray[np.float32],
     return SparseRegions(occluded=int(occluded.sum()), occluded_share=share(occluded),
                          on_obstacles=int(on_obstacles.sum()),
                          obstacle_within_1px=share(right[on_obstacles]),
-                         near_edges=int(near.sum()), near_edges_within_1px=share(right[near]))
+                         near_edges=int(near.sum()), near_edges_within_1px=share(right[near]),
+                         placed_within_1px=share(nearest[judged] <= 1.0))
 
 
 def _figure_method(scene: StereoScene, result: PipelineResult,

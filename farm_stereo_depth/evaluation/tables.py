@@ -46,7 +46,9 @@ class Summary:
     ``dense_edges_*`` over those within 10 px of a depth discontinuity, ``dense_obstacles_*``
     over the obstacles' pixels; ``matches_occluded`` is the share of kept matches on occluded
     pixels, ``obstacle_accuracy`` and ``edge_accuracy`` the share within 1 px of the matches on
-    obstacles and near discontinuities (each averaged over the pairs that have some).
+    obstacles and near discontinuities (each averaged over the pairs that have some), and
+    ``placed_accuracy`` the share within 1 px of the truth found within 1 px of the match's
+    point (beside the strict figure, for the corners on outlines).
     """
 
     method: str
@@ -85,6 +87,7 @@ class Summary:
     matches_occluded: float
     obstacle_accuracy: float
     edge_accuracy: float
+    placed_accuracy: float = math.nan
 
 
 def summarize(records: Sequence[MethodRecord], method: str) -> Summary:
@@ -134,6 +137,7 @@ def summarize(records: Sequence[MethodRecord], method: str) -> Summary:
         matches_occluded=_mean(r.sparse.occluded_share for r in rows),
         obstacle_accuracy=_mean(r.sparse.obstacle_within_1px for r in rows),
         edge_accuracy=_mean(r.sparse.near_edges_within_1px for r in rows),
+        placed_accuracy=_mean(r.sparse.placed_within_1px for r in rows),
     )
 
 
@@ -230,7 +234,9 @@ def dense_targets(run: EvaluationRun, method: str = 'improved') -> list[Target]:
                 f'{_pct(s.dense_visible_density)} / {_pct(s.dense_visible_bad_1px)} against '
                 f'{_pct(g.dense_visible_density)} / {_pct(g.dense_visible_bad_1px)}', ahead))
         accuracy = s.accuracy.get(1.0, math.nan)
-        out += [Target(DENSE_TARGETS[6], '>= 98 %', _pct(accuracy), accuracy >= 0.98),
+        out += [Target(DENSE_TARGETS[6], '>= 98 %',
+                       f'{_pct(accuracy)} ({_pct(s.placed_accuracy)} with 1 px of position)',
+                       accuracy >= 0.98),
                 Target(DENSE_TARGETS[7], 'none (<= 0.1 %)', _pct(s.matches_occluded),
                        s.matches_occluded <= 0.001)]
     return out

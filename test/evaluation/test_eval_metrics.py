@@ -127,3 +127,25 @@ def test_both_views_known_answer():
     # Left x - 3 must be in [1, 8]: x in [4, 9] (x = 9 of row 0 has no surface).
     assert visible[0].tolist() == [False] * 4 + [True] * 5 + [False]
     assert visible[1].tolist() == [False] * 4 + [True] * 3 + [False] + [True] * 2
+
+
+def test_a_corner_on_an_outline_is_right_with_a_pixel_of_position_not_strictly():
+    # A post (disparity 10) against the sky (0): a corner of its outline matched at 10 but
+    # located on the sky's last pixel beside it is wrong by the strict rule and right with 1 px
+    # of position; a match at 5 on the post and one at 7 on the sky are wrong by both.
+    from types import SimpleNamespace
+
+    from farm_stereo_depth.evaluation.runner import _sparse_regions
+
+    truth = np.zeros((40, 60), np.float32)
+    truth[:, 30:36] = 10.0
+    scene = SimpleNamespace(depth_gt_m=np.ones((40, 60), np.float32),
+                            occlusion_mask=np.zeros((40, 60), bool),
+                            disparity_any_px=truth, obstacle_ids=np.full((40, 60), -1))
+    xy = np.array([[29.0, 20.0], [33.0, 20.0], [33.0, 10.0], [10.0, 10.0]], np.float32)
+    disparity = np.array([10.0, 10.0, 5.0, 7.0], np.float32)
+    regions = _sparse_regions(scene, xy, disparity, np.zeros((40, 60), bool))
+    assert regions.placed_within_1px == pytest.approx(0.5)  # the corner and the post's match
+    from farm_stereo_depth.evaluation.metrics import matching_accuracy
+    strict = matching_accuracy(xy, disparity, truth)
+    assert strict.within[1.0] == pytest.approx(0.25)  # only the match on the post
