@@ -261,6 +261,10 @@
     # an obstacle is kept when its correlation as a face beats its best as the ground by more
     # than this (normalised cross-correlation, 0..2) [0 .. 2]
     obstacle_image_margin: 0.02
+    # an obstacle on which no sparse match agrees with the depth map (within 1 px) is kept only
+    # when its face beats the ground by this much (needs the matches: the node, bag process, pair
+    # and eval pass them) [0 .. 2]
+    obstacle_unconfirmed_margin: 0.1
     # cell size of the occupancy grid, m [0.02 .. 5]
     road_grid_cell_m: 0.1
     # width of the occupancy grid across the road, centred on the camera, m [1 .. 200]

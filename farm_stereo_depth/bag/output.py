@@ -147,7 +147,7 @@ class BagOutput(OutputPaths):
         snapshot = done.snapshot
         if self.road is not None and record.ok and done.depth_m is not None:
             road = self.road.run(done.depth_m, done.calibration, stamp_ns=done.stamp_ns,
-                                 images=done.grey,
+                                 images=done.grey, matches=done.matches,
                                  header=_header(done.header))
             outputs.update(road.outputs)
             record.road = road.record

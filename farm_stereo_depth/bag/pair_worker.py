@@ -82,6 +82,8 @@ class PairDone:
     grey : (ndarray, ndarray) or None
         The pair in grey (uint8), for the road stage's check of its obstacles against the
         images (grey: a third of the RGB images' bytes between processes).
+    matches : (ndarray, ndarray) or None
+        The kept matches' left points and depths, for the same check.
 
     """
 
@@ -95,6 +97,7 @@ class PairDone:
     calibration: Any = None
     header: tuple[int, int, str] | None = None
     grey: tuple[Any, Any] | None = None
+    matches: tuple[Any, Any] | None = None
 
 
 def _shrink(image: Any) -> Any:
@@ -254,7 +257,8 @@ class PairWorker:
                         depth_m=depth, calibration=calibration,
                         header=(int(header.stamp.sec), int(header.stamp.nanosec),
                                 str(header.frame_id)),
-                        grey=(grey_u8(images[0]), grey_u8(images[1])))
+                        grey=(grey_u8(images[0]), grey_u8(images[1])),
+                        matches=(result.matches.left_xy, result.matches.depth_m))
 
     def _diagnostics(self, record: FrameRecord, header: Any) -> Any:
         from ..ros.diagnostics import TaskReport, to_diagnostic_array

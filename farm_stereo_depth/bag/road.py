@@ -136,14 +136,16 @@ class RoadRun:
         self.node_name = node_name
 
     def run(self, depth_m: NDArray[np.float32], calibration: Any, *, stamp_ns: int,
-            header: Any, images: tuple[Any, Any] | None = None) -> RoadPair:
+            header: Any, images: tuple[Any, Any] | None = None,
+            matches: tuple[Any, Any] | None = None) -> RoadPair:
         """Run the road stage on one pair's depth map (and its images); serialize its messages."""
         from rclpy.serialization import serialize_message
 
         from ..ros.diagnostics import to_diagnostic_array
         from ..ros.road_outputs import build_road_outputs, road_report, road_summary_of
 
-        result = self.estimator.update(depth_m, calibration, stamp_ns=stamp_ns, images=images)
+        result = self.estimator.update(depth_m, calibration, stamp_ns=stamp_ns, images=images,
+                                       matches=matches)
         messages = build_road_outputs(result, header, road_frame=self.road_frame)
         outputs = {f'road/{name}': serialize_message(message)
                    for name, message in messages._asdict().items() if message is not None}

@@ -106,7 +106,9 @@ def run_benchmark(pairs: Sequence[BenchPair], methods: Sequence[str], *, repeats
                     frames[method] += 1
                     road = roads[method].update(result.depth_m, pair.calibration,
                                                 stamp_ns=frames[method] * _FRAME_NS,
-                                                images=(pair.left, pair.right))
+                                                images=(pair.left, pair.right),
+                                                matches=(result.matches.left_xy,
+                                                         result.matches.depth_m))
                     if round_index > 0:
                         timings[method].append({**result.timings_ms,
                                                 ROAD_STAGE: road.timings_ms['total']})

@@ -131,7 +131,8 @@ def run(args: argparse.Namespace) -> int:
             for _ in range(args.repeat):
                 started = time.perf_counter()
                 road = estimate_road(result.depth_m, calibration, road_params,
-                                     images=(left, right))
+                                     images=(left, right), matches=(
+                                         result.matches.left_xy, result.matches.depth_m))
                 road_times.append(1e3 * (time.perf_counter() - started))
             road_ms = float(np.median(road_times))
     except (PipelineError, RoadError, OSError, ValueError) as error:

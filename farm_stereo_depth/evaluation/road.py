@@ -108,7 +108,9 @@ def judge_road(spec: SceneSpec, *, scene: str, group: str, road: str, weather: s
                depths: dict[str, NDArray[np.float32]], calibration: Calibration,
                params: RoadParams | None = None, obstacles: Sequence[Any] = (),
                obstacle_ids: NDArray[np.integer] | None = None,
-               images: tuple[NDArray[Any], NDArray[Any]] | None = None) -> list[RoadRecord]:
+               images: tuple[NDArray[Any], NDArray[Any]] | None = None,
+               matches: dict[str, tuple[NDArray[Any], NDArray[Any]]] | None = None
+               ) -> list[RoadRecord]:
     """Run the road stage on each depth map of one scene and judge it against the truth.
 
     Parameters
@@ -130,11 +132,15 @@ def judge_road(spec: SceneSpec, *, scene: str, group: str, road: str, weather: s
     images : (ndarray, ndarray), optional
         The scene's left and right images, which the stage checks its obstacles against
         (on every source, the exact depth included).
+    matches : dict of str to (ndarray, ndarray), optional
+        Each method's sparse matches (left points, depths) by source: the stage needs its
+        images' word to be stronger on an obstacle that none of them confirms.
 
     """
     params = params if params is not None else RoadParams()
     truth = road_truth(spec, range_m=params.road_max_range_m)
-    results = {source: RoadEstimator(params).update(depth, calibration, images=images)
+    results = {source: RoadEstimator(params).update(depth, calibration, images=images,
+                                                    matches=(matches or {}).get(source))
                for source, depth in depths.items()}
     exact = results.get('exact')
     reference = _pose_errors(exact, truth) if exact is not None else (math.nan,) * 3

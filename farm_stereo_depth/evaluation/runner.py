@@ -326,6 +326,7 @@ def evaluate(scenes: Sequence[SuiteScene], methods: Sequence[str] = METHODS, *,
                                  depth_gt_m=scene.depth_gt_m,
                                  max_range_m=scene.spec.rig.max_range_m)
         depth_maps: dict[str, NDArray[np.float32]] = {'exact': scene.depth_gt_m}
+        sparse_matches: dict[str, tuple[NDArray[np.float32], NDArray[np.float32]]] = {}
         keep: ObstacleFigure | None = None
         if (obstacle_figures and suite_scene.scene_type
                 and suite_scene.scene_type not in {f.scene_type for f in shown}):
@@ -342,6 +343,7 @@ def evaluate(scenes: Sequence[SuiteScene], methods: Sequence[str] = METHODS, *,
                                                                scene.calibration)
             records.append(_judge(scene, suite_scene, method, result, render_ms))
             depth_maps[method] = result.depth_m
+            sparse_matches[method] = (result.matches.left_xy, result.matches.depth_m)
             if keep is not None:
                 keep.disparity_px[method] = result.disparity_px
                 keep.depth_m[method] = result.depth_m
@@ -363,7 +365,8 @@ def evaluate(scenes: Sequence[SuiteScene], methods: Sequence[str] = METHODS, *,
                                        calibration=scene.calibration, params=road_params,
                                        obstacles=scene.obstacles,
                                        obstacle_ids=scene.obstacle_ids,
-                                       images=(scene.left, scene.right))
+                                       images=(scene.left, scene.right),
+                                       matches=sparse_matches)
         if progress is not None:
             progress(index + 1, len(scenes), suite_scene.name)
     empty = np.zeros(0, np.float32)

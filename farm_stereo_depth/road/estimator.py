@@ -35,7 +35,7 @@ from numpy.typing import NDArray
 
 from ..pipeline.calibration import Calibration
 from .errors import RoadInputError
-from .evidence import face_evidence
+from .evidence import confirming_matches, face_evidence
 from .grid import occupancy_grid
 from .obstacles import (
     AZIMUTH_BIN_PX,
@@ -125,7 +125,8 @@ class RoadEstimator:
 
     def update(self, depth_m: NDArray[np.floating], calibration: Calibration, *,
                stamp_ns: int | None = None,
-               images: tuple[NDArray[Any], NDArray[Any]] | None = None) -> RoadResult:
+               images: tuple[NDArray[Any], NDArray[Any]] | None = None,
+               matches: tuple[NDArray[Any], NDArray[Any]] | None = None) -> RoadResult:
         """Run the road stage on one depth map.
 
         Parameters
@@ -141,6 +142,10 @@ class RoadEstimator:
             The rectified left and right images the depth map was made from (RGB or grey,
             of its size): each obstacle is checked against them (:mod:`.evidence`,
             ``obstacle_image_check``). Without them the obstacles are not checked.
+        matches : (ndarray, ndarray), optional
+            The sparse matches the depth map was made with: left points (M, 2) and depths (M,),
+            m. An obstacle none of them confirms needs ``obstacle_unconfirmed_margin`` of the
+            images' word (with the images only).
 
         Raises
         ------
@@ -200,7 +205,7 @@ class RoadEstimator:
         if images is not None and p.obstacle_image_check and obstacles:
             kept, obstacle_points = self._check_faces(obstacles, obstacle_points, depth,
                                                       images, calibration, origin, rotation,
-                                                      p.road_sample_stride_px)
+                                                      p.road_sample_stride_px, matches)
             dismissed = len(obstacles) - len(kept)
             obstacles = kept
             mark = lap('evidence', mark)
@@ -346,19 +351,25 @@ class RoadEstimator:
     def _check_faces(self, obstacles: list[Obstacle], points: ObstaclePoints,
                      depth: NDArray[np.floating], images: tuple[NDArray[Any], NDArray[Any]],
                      calibration: Calibration, origin: NDArray[np.float64],
-                     rotation: NDArray[np.float64], stride_px: int) -> tuple[
+                     rotation: NDArray[np.float64], stride_px: int,
+                     matches: tuple[NDArray[Any], NDArray[Any]] | None) -> tuple[
                          list[Obstacle], ObstaclePoints]:
         """Drop the obstacles that the images explain as the ground; number the rest 1, 2..."""
         left, right = images
         profile_m = (self._bins.centre_m, self._bins.level_m)
         margin = self.params.obstacle_image_margin
+        confirmed = (confirming_matches(matches, points, depth, calibration, stride_px)
+                     if matches is not None else None)
         kept: list[Obstacle] = []
         new_id = np.zeros(max((o.id for o in obstacles), default=0) + 1, np.int32)
         for obstacle in obstacles:
             evidence = face_evidence(left, right, depth,
                                      points.pixel_xy[points.obstacle_id == obstacle.id],
                                      stride_px, calibration, origin, rotation, profile_m)
-            if not evidence.is_ground(margin):
+            needed = margin
+            if confirmed is not None and confirmed[obstacle.id] == 0:
+                needed = max(margin, self.params.obstacle_unconfirmed_margin)
+            if not evidence.is_ground(needed):
                 kept.append(replace(obstacle, id=len(kept) + 1))
                 new_id[obstacle.id] = len(kept)
         members = new_id[points.obstacle_id] > 0
@@ -427,6 +438,7 @@ def _pose(plane: Plane, fit: _Fit) -> RoadPose:
 
 def estimate_road(depth_m: NDArray[np.floating], calibration: Calibration,
                   params: RoadParams | None = None, *,
-                  images: tuple[NDArray[Any], NDArray[Any]] | None = None) -> RoadResult:
+                  images: tuple[NDArray[Any], NDArray[Any]] | None = None,
+                  matches: tuple[NDArray[Any], NDArray[Any]] | None = None) -> RoadResult:
     """Run the road stage once on a depth map (see :meth:`RoadEstimator.update`)."""
-    return RoadEstimator(params).update(depth_m, calibration, images=images)
+    return RoadEstimator(params).update(depth_m, calibration, images=images, matches=matches)

@@ -25,16 +25,22 @@ An obstacle whose best ground scores within ``margin`` of its face is the ground
 dropped; one whose pixels mostly see no ground (above the horizon of every level) is kept, as
 the ground cannot explain it.
 
+With the sparse matches, an obstacle on which none agrees with the depth map needs the
+stronger margin ``obstacle_unconfirmed_margin`` (0.1): far ahead the matches are right where
+the dense map goes wrong, and 90% of the false obstacles held none. On the same pairs as
+below that took the false obstacles from 22 to 11 in the farm pairs and from 6 to 5 in the
+obstacle pairs (18 -> 13 and 4 -> 2), and found as many obstacles.
+
 Measured on the 84 pairs of the suite with the ``support`` map (and on 84 pairs of other seeds
-in brackets), at the margin of 0.02: false obstacles in the 66 farm pairs 147 -> 23
-(125 -> 18), in the 18 obstacle pairs 37 -> 6 (32 -> 4), obstacles detected 24 -> 24 of 28
-(24 -> 23 of 29); on the exact depth none is lost (28 of 28, 28 of 29 as without the check).
-On the plain grey images the false obstacles came to 18 (15), but one obstacle of the exact
-depth was lost: a low bale 11 m ahead, whose smooth hay matched the ground at 0.3 m within
-0.013. Ground at the road's own level only (no raising or lowering) left 36 of the 147;
+in brackets), at the margin of 0.02, without the matches: false obstacles in the 66 farm pairs
+147 -> 23 (125 -> 18), in the 18 obstacle pairs 37 -> 6 (32 -> 4), obstacles detected 24 -> 24
+of 28 (24 -> 23 of 29); on the exact depth none is lost (28 of 28, 28 of 29 as without the
+check). On the plain grey images the false obstacles came to 18 (15), but one obstacle of the
+exact depth was lost: a low bale 11 m ahead, whose smooth hay matched the ground at 0.3 m
+within 0.013. Ground at the road's own level only (no raising or lowering) left 36 of the 147;
 levels from -0.2 to 0.4 m left 23; a free grade of +-0.2 for the ground removed the false
-obstacles but also 20 of 49 true ones (a steep enough slope fits a face to within the
-disparity noise far ahead).
+obstacles but also 20 of 49 true ones (a steep enough slope fits a face to within the disparity
+noise far ahead).
 """
 
 from __future__ import annotations
@@ -50,8 +56,8 @@ from ..pipeline import kernels
 from ..pipeline.calibration import Calibration
 from .kernels import face_scores_kernel
 
-__all__ = ['BLUR_SIGMA_PX', 'GROUND_LEVELS_M', 'MAX_PIXELS', 'FaceEvidence', 'face_evidence',
-           'grey_u8', 'texture_image']
+__all__ = ['BLUR_SIGMA_PX', 'GROUND_LEVELS_M', 'MAX_PIXELS', 'FaceEvidence',
+           'confirming_matches', 'face_evidence', 'grey_u8', 'texture_image']
 
 #: The high pass: grey less its Gaussian blur of this sigma, px, over 3 sigma either side.
 BLUR_SIGMA_PX = 2.0
@@ -337,3 +343,53 @@ def _scores_compiled(pixels: _Pixels, calibration: Calibration, origin_m: NDArra
                        np.ascontiguousarray(height[seen], np.float64),
                        np.ascontiguousarray(levels, np.float64), c, scores)
     return scores
+
+
+def confirming_matches(matches: tuple[NDArray[Any], NDArray[Any]], points: Any,
+                       depth_m: NDArray[np.floating], calibration: Calibration,
+                       stride_px: int) -> NDArray[np.int64]:
+    """Count, per obstacle id, the sparse matches on it that agree with the depth map.
+
+    A match is on an obstacle when its pixel's sample (``stride_px`` squares, as the obstacle
+    points are sampled) is one of the obstacle's points, and agrees when its disparity is
+    within 1 px of the depth map's there.
+
+    Parameters
+    ----------
+    matches : (ndarray, ndarray)
+        Left points (M, 2) and depths (M,), m.
+    points : ObstaclePoints
+        The obstacles' points.
+    depth_m : ndarray, shape (H, W)
+        The depth map.
+    calibration : Calibration
+        Of the rectified left camera.
+    stride_px : int
+        The sampling step of the obstacle points.
+
+    Returns
+    -------
+    ndarray of int64, shape (max id + 1,)
+
+    """
+    height, width = depth_m.shape
+    step = max(int(stride_px), 1)
+    ids = np.asarray(points.obstacle_id, np.int64)
+    count = np.zeros(int(ids.max(initial=0)) + 1, np.int64)
+    xy = np.asarray(matches[0], np.float64).reshape(-1, 2)
+    match_depth = np.asarray(matches[1], np.float64).ravel()
+    if ids.size == 0 or xy.shape[0] == 0:
+        return count
+    cells = np.zeros((-(-height // step), -(-width // step)), np.int64)
+    pixel = np.asarray(points.pixel_xy, np.int64)
+    cells[pixel[:, 1] // step, pixel[:, 0] // step] = ids
+    cols = np.clip(np.rint(xy[:, 0]).astype(np.int64), 0, width - 1)
+    rows = np.clip(np.rint(xy[:, 1]).astype(np.int64), 0, height - 1)
+    owner = cells[rows // step, cols // step]
+    map_depth = np.asarray(depth_m[rows, cols], np.float64)
+    with np.errstate(divide='ignore', invalid='ignore'):
+        gap = np.abs(calibration.focal_baseline_px_m / match_depth
+                     - calibration.focal_baseline_px_m / map_depth)
+    agree = (owner > 0) & (gap <= 1.0)
+    np.add.at(count, owner[agree], 1)
+    return count

@@ -91,6 +91,10 @@ class RoadParams:
     obstacle_image_margin: float = param_field(
         0.02, 'an obstacle is kept when its correlation as a face beats its best as the '
         'ground by more than this (normalised cross-correlation, 0..2)', low=0.0, high=2.0)
+    obstacle_unconfirmed_margin: float = param_field(
+        0.1, 'an obstacle on which no sparse match agrees with the depth map (within 1 px) is '
+        'kept only when its face beats the ground by this much (needs the matches: the node, '
+        'bag process, pair and eval pass them)', low=0.0, high=2.0)
     road_grid_cell_m: float = param_field(0.1, 'cell size of the occupancy grid, m', low=0.02,
                                      high=5.0)
     road_grid_width_m: float = param_field(

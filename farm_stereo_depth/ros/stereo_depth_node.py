@@ -838,7 +838,8 @@ class _StereoDepth:
         # The road stage on this pair's depth, in the worker: its smoothing needs the pairs
         # in order.
         road_result = (road.update(result.depth_m, calibration, stamp_ns=job.stamp_ns,
-                                   images=(job.left_rgb, job.right_rgb))
+                                   images=(job.left_rgb, job.right_rgb),
+                                   matches=(result.matches.left_xy, result.matches.depth_m))
                        if road is not None else None)
         outputs = build_outputs(result, job.left_rgb, calibration, job.header, job.params)
         config = job.config

@@ -57,17 +57,18 @@ def test_process_records_the_road_topics(drive, tmp_path):
 
 def test_road_runs_in_order_on_the_written_depth_with_workers(drive, tmp_path):
     # With two pipeline workers the road stage still sees the pairs in order, with their
-    # stamps (its smoothing needs them) and their images (it checks its obstacles against
-    # them): running it again on the written depth and the input images, in order, gives
-    # the same figures.
+    # stamps (its smoothing needs them), their images and their matches (it checks its
+    # obstacles against both): running it again on the written depth and matches and the
+    # input images, in order, gives the same figures.
     from rclpy.serialization import deserialize_message
-    from sensor_msgs.msg import CompressedImage, Image
+    from sensor_msgs.msg import CompressedImage, Image, PointCloud2
 
     from farm_stereo_depth.bag.make_sample import TOPIC_LEFT, TOPIC_RIGHT
     from farm_stereo_depth.bag.road import road_record
     from farm_stereo_depth.pipeline import Calibration
     from farm_stereo_depth.road import RoadEstimator
     from farm_stereo_depth.ros.image_codec import compressed_msg_to_rgb8, image_msg_to_array
+    from farm_stereo_depth.ros.point_cloud import read_cloud
 
     images: dict[tuple[str, int], np.ndarray] = {}
     with BagReader(drive) as reader:
@@ -83,11 +84,17 @@ def test_road_runs_in_order_on_the_written_depth_with_workers(drive, tmp_path):
     again = []
     dismissed = found_blind = 0
     with BagReader(summary.bag) as reader:
+        clouds = {header_stamp_ns(m.data): read_cloud(deserialize_message(m.data, PointCloud2))
+                  for m in reader.messages(['/points2'])}
         for message in reader.messages(['/depth']):
             depth = image_msg_to_array(deserialize_message(message.data, Image))
             stamp = header_stamp_ns(message.data)
+            cloud = clouds[stamp]
+            z = np.asarray(cloud['z'], np.float64)
+            left_xy = np.stack([700.0 * cloud['x'] / z + 319.5, 700.0 * cloud['y'] / z + 239.5],
+                               axis=1)
             result = estimator.update(depth, calibration, stamp_ns=stamp, images=(
-                images[TOPIC_LEFT, stamp], images[TOPIC_RIGHT, stamp]))
+                images[TOPIC_LEFT, stamp], images[TOPIC_RIGHT, stamp]), matches=(left_xy, z))
             again.append(road_record(result))
             blind = RoadEstimator().update(depth, calibration)
             dismissed += result.dismissed

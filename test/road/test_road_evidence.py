@@ -111,7 +111,8 @@ def test_evidence_judgement():
 @pytest.mark.parametrize('changes', [{'obstacle_image_margin': -0.1},
                                      {'obstacle_image_margin': 3.0},
                                      {'obstacle_image_margin': 'small'},
-                                     {'obstacle_image_check': 'yes'}])
+                                     {'obstacle_image_check': 'yes'},
+                                     {'obstacle_unconfirmed_margin': -1.0}])
 def test_bad_image_check_parameters_are_refused(changes):
     with pytest.raises(RoadParameterError):
         RoadParams().with_changes(**changes)
@@ -122,3 +123,34 @@ def test_images_of_another_size_are_refused(farm_scene):
     with pytest.raises(RoadInputError, match='the left image is'):
         RoadEstimator().update(farm_scene.depth_gt_m, farm_scene.calibration,
                                images=(small, farm_scene.right))
+
+
+def test_an_obstacle_no_match_confirms_needs_the_stronger_word_of_the_images(obstacle_scene):
+    # With the matches the depth was made from, an obstacle that none of them confirms must
+    # beat the ground by obstacle_unconfirmed_margin; one that some confirm, by the margin.
+    from farm_stereo_depth.road.evidence import confirming_matches
+
+    scene = obstacle_scene
+    images = (scene.left, scene.right)
+    strict = RoadParams(obstacle_unconfirmed_margin=2.0)  # nothing unconfirmed can pass
+    base = RoadEstimator().update(scene.depth_gt_m, scene.calibration, images=images)
+    assert len(base.obstacles) >= 3
+    none = (np.zeros((0, 2), np.float32), np.zeros(0, np.float32))
+    unconfirmed = RoadEstimator(strict).update(scene.depth_gt_m, scene.calibration,
+                                               images=images, matches=none)
+    assert unconfirmed.obstacles == () and unconfirmed.dismissed == len(base.obstacles)
+    # One exact match on each obstacle's first point confirms it.
+    first = [base.obstacle_points.pixel_xy[base.obstacle_points.obstacle_id == o.id][0]
+             for o in base.obstacles]
+    xy = np.array(first, np.float32)
+    depth = scene.depth_gt_m[xy[:, 1].astype(int), xy[:, 0].astype(int)]
+    counts = confirming_matches((xy, depth), base.obstacle_points, scene.depth_gt_m,
+                                scene.calibration, 2)
+    assert list(counts[1:]) == [1] * len(base.obstacles)
+    confirmed = RoadEstimator(strict).update(scene.depth_gt_m, scene.calibration,
+                                             images=images, matches=(xy, depth))
+    assert len(confirmed.obstacles) == len(base.obstacles) and confirmed.dismissed == 0
+    # A match whose depth disagrees with the map by more than a pixel confirms nothing.
+    wrong = RoadEstimator(strict).update(scene.depth_gt_m, scene.calibration, images=images,
+                                         matches=(xy, depth * 1.5))
+    assert wrong.obstacles == ()
