@@ -380,16 +380,20 @@ def confirming_matches(matches: tuple[NDArray[Any], NDArray[Any]], points: Any,
     match_depth = np.asarray(matches[1], np.float64).ravel()
     if ids.size == 0 or xy.shape[0] == 0:
         return count
-    cells = np.zeros((-(-height // step), -(-width // step)), np.int64)
+    # The obstacles' samples by their cell index, sorted: each match's cell is looked up.
     pixel = np.asarray(points.pixel_xy, np.int64)
-    cells[pixel[:, 1] // step, pixel[:, 0] // step] = ids
+    columns = -(-width // step)
+    sample = (pixel[:, 1] // step) * columns + pixel[:, 0] // step
+    order = np.argsort(sample, kind='stable')
+    sample, owners = sample[order], ids[order]
     cols = np.clip(np.rint(xy[:, 0]).astype(np.int64), 0, width - 1)
     rows = np.clip(np.rint(xy[:, 1]).astype(np.int64), 0, height - 1)
-    owner = cells[rows // step, cols // step]
-    map_depth = np.asarray(depth_m[rows, cols], np.float64)
+    cell = (rows // step) * columns + cols // step
+    at = np.minimum(np.searchsorted(sample, cell), sample.size - 1)
+    on = sample[at] == cell
+    map_depth = np.asarray(depth_m[rows[on], cols[on]], np.float64)
     with np.errstate(divide='ignore', invalid='ignore'):
-        gap = np.abs(calibration.focal_baseline_px_m / match_depth
+        gap = np.abs(calibration.focal_baseline_px_m / match_depth[on]
                      - calibration.focal_baseline_px_m / map_depth)
-    agree = (owner > 0) & (gap <= 1.0)
-    np.add.at(count, owner[agree], 1)
-    return count
+    owner = owners[at[on]][gap <= 1.0]
+    return np.bincount(owner, minlength=count.size)[:count.size].astype(np.int64)
