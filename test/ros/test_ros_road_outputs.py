@@ -1,5 +1,6 @@
 """The road stage's messages and diagnostic task, as real message objects."""
 
+import dataclasses
 import math
 from types import SimpleNamespace
 
@@ -151,7 +152,10 @@ def test_diagnostic_task(result):
     report = road_report(road_summary_of(result))
     assert report.level == OK and 'pitch 12.0 deg' in report.message
     assert report.value('Obstacles') == '1'
+    assert report.value('Obstacles dismissed as ground by the images') == '0'
     assert report.value('Fit') == 'ok'
+    dismissed = road_report(road_summary_of(dataclasses.replace(result, dismissed=3)))
+    assert dismissed.value('Obstacles dismissed as ground by the images') == '3'
     for key in ('Pitch (deg)', 'Roll (deg)', 'Camera height (m)', 'Slope ahead (deg)',
                 'Fit inliers'):
         assert report.value(key) not in (None, 'nan')
