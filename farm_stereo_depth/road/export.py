@@ -50,6 +50,7 @@ def road_dict(result: RoadResult) -> dict[str, Any]:
             'grade_deg': _number(profile.ramp_grade_deg, 3)},
         'slope_ahead_deg': _number(profile.slope_ahead_deg, 3) if profile else None,
         'obstacles': obstacles,
+        'obstacles_dismissed': int(result.dismissed),
         'grid': {'cell_m': result.grid.cell_m, 'rows_left': int(cells.shape[0]),
                  'columns_forward': int(cells.shape[1]),
                  'origin_forward_m': result.grid.origin_forward_m,

@@ -45,6 +45,8 @@ def test_pair_writes_the_road(rendered):
     for obstacle in road['obstacles']:
         assert {'x_m', 'y_m', 'width_m', 'height_m'} <= set(obstacle)
     assert road['parameters']['obstacle_min_height_m'] == 0.25
+    assert road['parameters']['obstacle_image_check'] is True
+    assert isinstance(road['obstacles_dismissed'], int) and road['obstacles_dismissed'] >= 0
     picture = cv2.imread(str(out / 'road.png'))
     assert picture.shape[0] == scene.left.shape[0] and picture.shape[1] > scene.left.shape[1]
 
