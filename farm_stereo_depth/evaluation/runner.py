@@ -222,18 +222,19 @@ def _sparse_regions(scene: StereoScene, left_xy: NDArray[np.float32],
     cols = np.clip(np.rint(xy[:, 0]).astype(int), 0, width - 1)
     rows = np.clip(np.rint(xy[:, 1]).astype(int), 0, height - 1)
     occluded = scene.occlusion_mask[rows, cols]
+    disparity = np.asarray(disparity_px, np.float64)
     truth = sample_at(scene.disparity_any_px, xy)
     with np.errstate(invalid='ignore'):
-        right = np.abs(np.asarray(disparity_px, np.float64) - truth) <= 1.0
+        right = np.abs(disparity - truth) <= 1.0
     on_obstacles = scene.obstacle_ids[rows, cols] >= 0
     near = edges[rows, cols]
-    judged = np.isfinite(truth) & np.isfinite(np.asarray(disparity_px, np.float64))
+    judged = np.isfinite(truth) & np.isfinite(disparity)
     nearest = np.full(xy.shape[0], np.inf)
     for dx in (-PLACE_TOLERANCE_PX, 0.0, PLACE_TOLERANCE_PX):
         for dy in (-PLACE_TOLERANCE_PX, 0.0, PLACE_TOLERANCE_PX):
             beside = sample_at(scene.disparity_any_px, xy + np.array([dx, dy]))
             with np.errstate(invalid='ignore'):
-                nearest = np.fmin(nearest, np.abs(np.asarray(disparity_px, np.float64) - beside))
+                nearest = np.fmin(nearest, np.abs(disparity - beside))
 
     def share(flags: NDArray[np.bool_]) -> float:
         return float(np.mean(flags)) if flags.size else math.nan

@@ -375,11 +375,11 @@ def confirming_matches(matches: tuple[NDArray[Any], NDArray[Any]], points: Any,
     height, width = depth_m.shape
     step = max(int(stride_px), 1)
     ids = np.asarray(points.obstacle_id, np.int64)
-    count = np.zeros(int(ids.max(initial=0)) + 1, np.int64)
+    size = int(ids.max(initial=0)) + 1
     xy = np.asarray(matches[0], np.float64).reshape(-1, 2)
     match_depth = np.asarray(matches[1], np.float64).ravel()
     if ids.size == 0 or xy.shape[0] == 0:
-        return count
+        return np.zeros(size, np.int64)
     # The obstacles' samples by their cell index, sorted: each match's cell is looked up.
     pixel = np.asarray(points.pixel_xy, np.int64)
     columns = -(-width // step)
@@ -396,4 +396,4 @@ def confirming_matches(matches: tuple[NDArray[Any], NDArray[Any]], points: Any,
         gap = np.abs(calibration.focal_baseline_px_m / match_depth[on]
                      - calibration.focal_baseline_px_m / map_depth)
     owner = owners[at[on]][gap <= 1.0]
-    return np.bincount(owner, minlength=count.size)[:count.size].astype(np.int64)
+    return np.bincount(owner, minlength=size).astype(np.int64)

@@ -354,7 +354,7 @@ def face_scores_kernel(left: NDArray[np.float64], right: NDArray[np.float32],
                        base: NDArray[np.float64], distance: NDArray[np.float64],
                        height: NDArray[np.float64], levels: NDArray[np.float64],
                        c: NDArray[np.float64], scores: NDArray[np.float64]) -> None:
-    """Score the face and each ground level (see :func:`.evidence.face_evidence_numpy`).
+    """Score the face and each ground level (see :func:`.evidence.face_scores_numpy`).
 
     ``left``: the left texture at the pixels; ``right``: the right texture's crop, whose rows
     ``rows`` are the pixels' and whose first column is ``c[3]`` of the image; ``xs``: the

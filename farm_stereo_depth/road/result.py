@@ -231,7 +231,8 @@ class RoadResult:
     stride_px : int
         The depth map's sampling step.
     dismissed : int
-        Obstacles the images explained as the ground (see :mod:`.evidence`), not reported.
+        Obstacles the images explained as the ground, with the stronger margin where no sparse
+        match confirmed them (see :mod:`.evidence`), not reported.
     timings_ms : dict of str to float
         Time of each step, and ``total``.
 
