@@ -150,8 +150,8 @@ class RoadEstimator:
         Raises
         ------
         RoadInputError
-            If the depth map is not 2-D, its principal point lies outside it, or the images
-            are not of its size.
+            If the depth map is not 2-D, its principal point lies outside it, the images are
+            not of its size, or the matches' points and depths do not agree.
 
         """
         p = self.params
@@ -176,6 +176,12 @@ class RoadEstimator:
                     msg = (f'the {side} image is {np.shape(image)}, the depth map '
                            f'{depth.shape}: the road stage needs the pair it was made from')
                     raise RoadInputError(msg)
+        if matches is not None:
+            shapes = (np.shape(matches[0]), np.shape(matches[1]))
+            if len(shapes[0]) != 2 or shapes[0][1] != 2 or shapes[1] != (shapes[0][0],):
+                msg = (f'the matches need left points (M, 2) and depths (M,), got '
+                       f'{shapes[0]} and {shapes[1]}')
+                raise RoadInputError(msg)
         mark = time.perf_counter()
         # The plane and the profile are statistics of many points: every second sample does.
         points = depth_points(depth, calibration, stride_px=2 * p.road_sample_stride_px,

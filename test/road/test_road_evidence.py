@@ -154,3 +154,13 @@ def test_an_obstacle_no_match_confirms_needs_the_stronger_word_of_the_images(obs
     wrong = RoadEstimator(strict).update(scene.depth_gt_m, scene.calibration, images=images,
                                          matches=(xy, depth * 1.5))
     assert wrong.obstacles == ()
+
+
+@pytest.mark.parametrize('matches', [
+    (np.zeros((5, 2), np.float32), np.zeros(4, np.float32)),
+    (np.zeros((5, 3), np.float32), np.zeros(5, np.float32)),
+    (np.zeros(10, np.float32), np.zeros(5, np.float32))])
+def test_matches_whose_points_and_depths_disagree_are_refused(farm_scene, matches):
+    with pytest.raises(RoadInputError, match='the matches need left points'):
+        RoadEstimator().update(farm_scene.depth_gt_m, farm_scene.calibration,
+                               images=(farm_scene.left, farm_scene.right), matches=matches)
