@@ -7,7 +7,7 @@ import pytest
 from farm_stereo_depth.ros.capture.config import BridgeConfig, param_decls
 from farm_stereo_depth.ros.capture.errors import CaptureError
 from farm_stereo_depth.ros.capture.grabber import StereoGrabber, split_side_by_side
-from farm_stereo_depth.ros.capture.sources import Backoff, VideoSource, parse_device
+from farm_stereo_depth.ros.capture.sources import Backoff, VideoSource, open_capture, parse_device
 
 
 class FakeClock:
@@ -157,6 +157,25 @@ def test_video_files_loop_and_a_replaced_file_is_picked_up(tmp_path):
     source.retrieve()
     assert source.grab()  # end of the old file: reopened, now the new one
     assert abs(float(source.retrieve().mean()) - 200) <= 2
+    source.close()
+
+
+def test_a_looping_file_never_looks_closed_while_it_reopens(tmp_path):
+    # The capture bridge's status is taken on another thread: at the end of a file, while
+    # the next pass opens, the source must still say it is open (it once said "gone").
+    path = tmp_path / 'short.avi'
+    write_video(path, [60])
+    seen = []
+
+    def factory(device, settings):
+        seen.append(source.status().is_open)
+        return open_capture(device, settings)
+
+    source = VideoSource(str(path), factory=factory)
+    assert source.ensure_open() and seen == [False]  # the first open: closed before it
+    assert source.grab() and source.grab()  # the second grab ends the file: a reopen
+    assert seen == [False, True] and source.status().is_open
+    assert source.status().losses == 0
     source.close()
 
 

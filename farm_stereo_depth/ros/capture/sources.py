@@ -247,11 +247,16 @@ class VideoSource:
         if self._grab_once():
             return True
         if self.is_file and self.loop:
-            self.close()
+            # The finished capture stays in place until the next one is open: the source
+            # never looks closed while it loops (a status taken meanwhile said "gone").
+            finished = self._capture
             if not self._open():
                 with self._lock:
+                    self._capture = None
                     self._losses += 1
+                finished.release()
                 return False
+            finished.release()
             if self._grab_once():
                 return True
         self.lose(f'{self.device}: no frame (end of file)' if self.is_file
