@@ -35,7 +35,7 @@ from numpy.typing import NDArray
 
 from ..pipeline.calibration import Calibration
 from .errors import RoadInputError
-from .evidence import confirming_matches, face_evidence
+from .evidence import confirming_matches, face_evidence, profile_ahead
 from .grid import occupancy_grid
 from .obstacles import (
     AZIMUTH_BIN_PX,
@@ -211,7 +211,8 @@ class RoadEstimator:
         if images is not None and p.obstacle_image_check and obstacles:
             kept, obstacle_points = self._check_faces(obstacles, obstacle_points, depth,
                                                       images, calibration, origin, rotation,
-                                                      p.road_sample_stride_px, matches)
+                                                      p.road_sample_stride_px, matches,
+                                                      profile)
             dismissed = len(obstacles) - len(kept)
             obstacles = kept
             mark = lap('evidence', mark)
@@ -358,11 +359,13 @@ class RoadEstimator:
                      depth: NDArray[np.floating], images: tuple[NDArray[Any], NDArray[Any]],
                      calibration: Calibration, origin: NDArray[np.float64],
                      rotation: NDArray[np.float64], stride_px: int,
-                     matches: tuple[NDArray[Any], NDArray[Any]] | None) -> tuple[
-                         list[Obstacle], ObstaclePoints]:
+                     matches: tuple[NDArray[Any], NDArray[Any]] | None,
+                     profile: ProfileFit | None) -> tuple[list[Obstacle], ObstaclePoints]:
         """Drop the obstacles that the images explain as the ground; number the rest 1, 2..."""
         left, right = images
-        profile_m = (self._bins.centre_m, self._bins.level_m)
+        far_grade = profile.grade_after if profile is not None else 0.0
+        profile_m = profile_ahead((self._bins.centre_m, self._bins.level_m), far_grade,
+                                  reach_m=self.params.road_max_range_m)
         margin = self.params.obstacle_image_margin
         confirmed = (confirming_matches(matches, points, depth, calibration, stride_px)
                      if matches is not None else None)

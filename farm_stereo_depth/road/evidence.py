@@ -12,7 +12,8 @@ hypotheses for its pixels:
 - the face: the disparities of the depth map (what the obstacle test saw);
 - the ground: the disparities of the road's measured profile raised or lowered by each level
   of :data:`GROUND_LEVELS_M` (ruts below the road, verges, crops and banks above it), each
-  pixel's ray cut with that surface.
+  pixel's ray cut with that surface (:func:`ground_cut_depth`: exactly, segment by segment of
+  the profile, which past its last bin goes on at the fitted far grade, :func:`profile_ahead`).
 
 The score of a hypothesis is the normalised cross-correlation of the left pixels with the
 right image sampled (linearly, along the rows) at those disparities, over all the obstacle's
@@ -41,11 +42,24 @@ within 0.013. Ground at the road's own level only (no raising or lowering) left 
 levels from -0.2 to 0.4 m left 23; a free grade of +-0.2 for the ground removed the false
 obstacles but also 20 of 49 true ones (a steep enough slope fits a face to within the disparity
 noise far ahead).
+
+The cut was first found by iterating from the plane (the ray's depth at the surface's height
+there, the profile's height at that distance, three times). On a ramp that runs away: far
+ahead the rays graze the rising road, and each round moved the cut further from it (on one
+ramp pair, ground 0.1 m above the profile came out at 3.0 px of disparity where the truth is
+5.7 px). So no level explained the ramp's verges 12-19 m ahead, where the map stands them up
+by 0.3-0.7 px, and those were all 11 false obstacles left in the 66 farm pairs. With the exact
+cut, and the profile going on at its fitted grade past its last bin (a ramp still climbs
+there; level, the rays far up it passed over it), the false obstacles in the 66 farm pairs
+went from 11 to 0 (13 -> 0 on the other seeds; the cut alone: 11 -> 2, 13 -> 1), in the
+obstacle pairs 5 -> 5 (2 -> 2), with as many obstacles found (24 of 28, 23 of 29) and none
+lost on the exact depth; on SGBM's map 29 -> 2 in the farm pairs.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+import math
 from typing import Any
 
 import cv2
@@ -57,7 +71,8 @@ from ..pipeline.calibration import Calibration
 from .kernels import face_scores_kernel
 
 __all__ = ['BLUR_SIGMA_PX', 'GROUND_LEVELS_M', 'MAX_PIXELS', 'FaceEvidence',
-           'confirming_matches', 'face_evidence', 'grey_u8', 'texture_image']
+           'confirming_matches', 'face_evidence', 'grey_u8', 'ground_cut_depth',
+           'ground_disparity', 'profile_ahead', 'texture_image']
 
 #: The high pass: grey less its Gaussian blur of this sigma, px, over 3 sigma either side.
 BLUR_SIGMA_PX = 2.0
@@ -71,8 +86,6 @@ MIN_PIXELS = 30
 #: A ground level is scored only when it sees this share of the pixels (the rest lies above
 #: its horizon or off the right image).
 MIN_SEEN_SHARE = 0.9
-#: Rounds of cutting a ray with the raised profile (the profile is gentle: three settle it).
-_ROUNDS = 3
 
 
 @dataclass(frozen=True)
@@ -150,22 +163,93 @@ def ground_disparity(calibration: Calibration, origin_m: NDArray[np.float64],
                     (np.asarray(v_px, np.float64) - calibration.cy_px) / calibration.fy_px,
                     np.ones(len(u_px))], axis=1)
     along = ray @ rotation  # each ray's forward, left, up per metre of depth
-    base = rotation.T @ origin_m
-    distance, height = profile_m
-    seen = np.isfinite(height)
-    levels = np.asarray(levels_m, np.float64)[:, None]
-    up = np.broadcast_to(levels, (levels.shape[0], ray.shape[0])).copy()
+    depth = ground_cut_depth(along, rotation.T @ origin_m, profile_m, levels_m)
     with np.errstate(divide='ignore', invalid='ignore'):
-        for _ in range(_ROUNDS):
-            depth = (up + base[2]) / along[:, 2]
-            if seen.sum() < 2:
-                break
-            forward = depth * along[:, 0] - base[0]
-            up = np.interp(forward, distance[seen], height[seen]) + levels
-        depth[~((depth > 0) & (depth < np.inf))] = np.nan  # no cut ahead: parallel or behind
         disparity: NDArray[np.float64] = (calibration.focal_baseline_px_m / depth
                                           + calibration.disparity_offset_px)
     return disparity
+
+
+def profile_ahead(profile_m: tuple[NDArray[np.float64], NDArray[np.float64]],
+                  far_grade: float, *, reach_m: float) -> tuple[NDArray[np.float64],
+                                                               NDArray[np.float64]]:
+    """Return the profile's seen bins and one more, ``reach_m`` past the last on ``far_grade``.
+
+    Past the last bin with a level, the ground goes on as the fitted profile does (a ramp
+    still climbing), not level: far up a ramp the rays would otherwise pass over it. With
+    fewer than two bins seen it stays the plane.
+    """
+    distance, height = (np.asarray(a, np.float64) for a in profile_m)
+    seen = np.isfinite(height)
+    if seen.sum() < 2 or not math.isfinite(far_grade):
+        return distance, height
+    last = np.flatnonzero(seen)[-1]
+    end = distance[last] + reach_m
+    return (np.append(distance[:last + 1], end),
+            np.append(height[:last + 1], height[last] + far_grade * reach_m))
+
+
+def ground_cut_depth(along: NDArray[np.float64], base: NDArray[np.float64],
+                     profile_m: tuple[NDArray[np.float64], NDArray[np.float64]],
+                     levels_m: NDArray[np.floating]) -> NDArray[np.float64]:
+    """Depth at which each ray first meets the profile raised by each level.
+
+    Along a ray, its height above the raised profile is piecewise linear in the depth, with a
+    corner where the ray passes over each bin's centre (the profile is linear between them and
+    level beyond the first and the last). So the first cut is found exactly, segment by
+    segment: no iteration, which on a ramp, where the rays far ahead graze the rising road,
+    would run away from the cut rather than settle on it.
+
+    Parameters
+    ----------
+    along : ndarray, shape (N, 3)
+        Each ray's forward, left and up in the road frame per metre of depth.
+    base : ndarray, shape (3,)
+        ``rotation.T @ origin``: the camera stands at ``-base`` in the road frame.
+    profile_m : (ndarray, ndarray)
+        The profile's bins: forward distances and heights (NaN: unseen); with fewer than two
+        seen, the road plane.
+    levels_m : ndarray, shape (L,)
+        Heights of the surfaces above the profile.
+
+    Returns
+    -------
+    ndarray of float64, shape (L, N)
+        NaN where the ray does not meet the surface ahead (it passes above it, or the
+        camera is under it).
+
+    """
+    distance, height = profile_m
+    seen = np.isfinite(height)
+    if seen.sum() < 2:
+        distance, height = np.zeros(0), np.zeros(0)
+    else:
+        distance, height = np.asarray(distance)[seen], np.asarray(height)[seen]
+    forward, up = along[:, 0:1], along[:, 2:3]
+    with np.errstate(divide='ignore', invalid='ignore'):
+        corners = np.where(forward > 0, (distance[None, :] + base[0]) / forward, 0.0)
+    depth_at = np.concatenate([np.zeros((along.shape[0], 1)), np.maximum(corners, 0.0)], 1)
+    ground = (np.interp(depth_at * forward - base[0], distance, height)
+              if distance.size else np.zeros_like(depth_at))
+    levels = np.asarray(levels_m, np.float64)[:, None, None]
+    above = (depth_at * up - base[2]) - ground - levels  # (L, N, K + 1)
+    under = above <= 0.0
+    first = np.argmax(under, axis=2)  # the first corner under the surface
+    met = under.any(axis=2)
+    inside = np.full(first.shape, np.nan)
+    if depth_at.shape[1] > 1:  # the cut between that corner and the one before
+        j = np.maximum(first, 1)[..., None]
+        t = np.broadcast_to(depth_at, above.shape)
+        t0, t1 = (np.take_along_axis(t, i, 2)[..., 0] for i in (j - 1, j))
+        g0, g1 = (np.take_along_axis(above, i, 2)[..., 0] for i in (j - 1, j))
+        with np.errstate(divide='ignore', invalid='ignore'):
+            inside = t0 + g0 * (t1 - t0) / (g0 - g1)
+    with np.errstate(divide='ignore', invalid='ignore'):  # beyond the last, the level profile
+        beyond = np.where(up[:, 0] < 0, depth_at[:, -1] + above[..., -1] / -up[:, 0], np.nan)
+    depth = np.where(met, inside, beyond)
+    depth[met & (first == 0)] = np.nan  # the camera under the surface
+    depth[~((depth > 0) & (depth < np.inf))] = np.nan
+    return np.asarray(depth, np.float64)
 
 
 def _sample_rows(grey: NDArray[np.float32], x: NDArray[np.float64], rows: NDArray[np.intp],
@@ -333,7 +417,7 @@ def _scores_compiled(pixels: _Pixels, calibration: Calibration, origin_m: NDArra
     distance, height = profile_m
     seen = np.isfinite(height)
     c = np.array([calibration.focal_baseline_px_m, calibration.disparity_offset_px,
-                  float(pixels.width), float(pixels.first), float(_ROUNDS), MIN_SEEN_SHARE])
+                  float(pixels.width), float(pixels.first), MIN_SEEN_SHARE])
     scores = np.empty(levels.shape[0] + 1)
     face_scores_kernel(np.ascontiguousarray(pixels.left, np.float64), pixels.right,
                        np.ascontiguousarray(pixels.xs, np.int64),

@@ -348,6 +348,33 @@ def _interp(x: float, xp: NDArray[np.float64], fp: NDArray[np.float64]) -> float
 
 
 @compiled
+def _ground_cut(forward: float, up: float, base_x: float, base_z: float, level: float,
+                distance: NDArray[np.float64], height: NDArray[np.float64],
+                use_profile: bool) -> float:
+    """Depth of a ray's first cut with the raised profile (see :func:`.evidence.ground_cut_depth`).
+
+    ``forward``, ``up``: the ray's per metre of depth; NaN where there is none.
+    """
+    t0 = 0.0
+    ground = _interp(-base_x, distance, height) if use_profile else 0.0
+    g0 = -base_z - ground - level
+    if g0 <= 0.0:
+        return math.nan  # the camera under the surface
+    if use_profile and forward > 0.0:
+        for k in range(distance.shape[0]):
+            t1 = (distance[k] + base_x) / forward
+            if t1 <= t0:
+                continue
+            g1 = float(t1 * up - base_z - height[k] - level)
+            if g1 <= 0.0:
+                return float(t0 + g0 * (t1 - t0) / (g0 - g1))
+            t0, g0 = t1, g1
+    if up < 0.0:
+        return t0 + g0 / -up
+    return math.nan
+
+
+@compiled
 def face_scores_kernel(left: NDArray[np.float64], right: NDArray[np.float32],
                        xs: NDArray[np.int64], rows: NDArray[np.int64],
                        face: NDArray[np.float64], along: NDArray[np.float64],
@@ -361,12 +388,12 @@ def face_scores_kernel(left: NDArray[np.float64], right: NDArray[np.float32],
     pixels' image columns; ``along``: each pixel's ray per metre of depth in the road frame;
     ``base``: the camera in it (``rotation.T @ origin``); ``distance``, ``height``: the
     profile's seen bins. ``c``: focal_baseline, disparity offset, image width, crop's first
-    column, rounds, share seen. ``scores[0]`` is the face's, ``scores[1 + k]`` level k's (NaN
+    column, share seen. ``scores[0]`` is the face's, ``scores[1 + k]`` level k's (NaN
     when fewer than the share of the pixels see it).
     """
     n = xs.shape[0]
     focal_baseline, offset, width, first = c[0], c[1], c[2], c[3]
-    rounds, share = int(c[4]), c[5]
+    share = c[4]
     crop_width = right.shape[1]
     use_profile = distance.shape[0] >= 2
     for k in range(levels.shape[0] + 1):
@@ -376,15 +403,8 @@ def face_scores_kernel(left: NDArray[np.float64], right: NDArray[np.float32],
             if k == 0:
                 d = face[i]
             else:
-                level = levels[k - 1]
-                up = level
-                depth = math.nan
-                for _ in range(rounds):
-                    depth = (up + base[2]) / along[i, 2] if along[i, 2] != 0.0 else math.nan
-                    if not use_profile:
-                        break
-                    forward = depth * along[i, 0] - base[0]
-                    up = _interp(forward, distance, height) + level
+                depth = _ground_cut(along[i, 0], along[i, 2], base[0], base[2],
+                                    levels[k - 1], distance, height, use_profile)
                 if not (depth > 0 and depth < math.inf):
                     continue
                 d = focal_baseline / depth + offset

@@ -3,7 +3,13 @@
 import numpy as np
 import pytest
 
-from farm_stereo_depth.road import RoadEstimator, RoadInputError, RoadParameterError, RoadParams
+from farm_stereo_depth.road import (
+    RoadEstimator,
+    RoadInputError,
+    RoadParameterError,
+    RoadParams,
+    estimate_road,
+)
 from farm_stereo_depth.road.evidence import (
     FaceEvidence,
     ground_disparity,
@@ -77,7 +83,6 @@ def test_real_obstacles_stand_the_check_and_are_numbered_afresh(obstacle_scene):
 def test_the_ground_hypothesis_is_the_road_itself_on_a_known_plane():
     road = Road(height_m=1.3, pitch_deg=12.0, roll_deg=2.0)
     depth = depth_map(road)
-    from farm_stereo_depth.road import estimate_road
     result = estimate_road(depth, CALIBRATION)
     origin, rotation = result.frame_pose.frame()
     v, u = np.nonzero(np.isfinite(depth) & (depth < 30.0))
@@ -89,6 +94,47 @@ def test_the_ground_hypothesis_is_the_road_itself_on_a_known_plane():
     truth = CALIBRATION.focal_baseline_px_m / depth[v, u]
     np.testing.assert_allclose(disparity[0], truth, rtol=2e-3)
     assert (disparity[1] > disparity[0]).all()  # a raised ground is nearer
+
+
+@pytest.mark.parametrize('grade_deg', [4.0, 8.0])
+def test_the_ground_hypothesis_follows_a_ramp_to_the_end_of_its_profile(grade_deg):
+    # Far up a ramp the rays graze the rising road: each must still meet it where it is (cut
+    # segment by segment), not where an iteration from the plane would run off to.
+    road = Road(height_m=1.3, pitch_deg=8.0, knee_m=8.0, grade_deg=grade_deg)
+    depth = depth_map(road, max_m=40.0)
+    plane = estimate_road(depth_map(Road(height_m=1.3, pitch_deg=8.0)), CALIBRATION)
+    origin, rotation = plane.frame_pose.frame()
+    centres = np.arange(0.0, 21.0)  # the knee is one of them: the profile is exact
+    profile = (centres, road.ramp(centres))
+    v, u = np.nonzero(np.isfinite(depth))
+    forward = (np.stack([(u - CALIBRATION.cx_px) / CALIBRATION.fx_px * depth[v, u],
+                         (v - CALIBRATION.cy_px) / CALIBRATION.fy_px * depth[v, u],
+                         depth[v, u]], 1) - origin) @ rotation[:, 0]
+    ahead = forward < 20.0
+    u, v = u[ahead][::53], v[ahead][::53]
+    assert forward[ahead].max() > 19.0
+    disparity = ground_disparity(CALIBRATION, origin, rotation, profile, u, v,
+                                 np.array([0.0, 0.3]))
+    np.testing.assert_allclose(disparity[0], CALIBRATION.focal_baseline_px_m / depth[v, u],
+                               rtol=1e-6)
+    assert (disparity[1] > disparity[0]).all()  # a raised ramp is nearer
+    # A level above the camera is met by no ray; rays above the far end meet the level
+    # profile beyond it, or nothing.
+    assert np.isnan(ground_disparity(CALIBRATION, origin, rotation, profile, u, v,
+                                     np.array([5.0]))).all()
+
+
+def test_the_profile_goes_on_at_its_fitted_grade_past_its_last_bin():
+    from farm_stereo_depth.road.evidence import profile_ahead
+
+    centres = np.arange(0.5, 20.0)
+    levels = np.where(centres < 18.0, 0.1 * np.maximum(centres - 8.0, 0.0), np.nan)
+    distance, height = profile_ahead((centres, levels), 0.1, reach_m=20.0)
+    assert distance[-1] == pytest.approx(37.5) and height[-1] == pytest.approx(0.95 + 2.0)
+    assert np.array_equal(distance[:-1], centres[:18])  # the unseen bins after the last go
+    np.testing.assert_array_equal(height[:-1], levels[:18])
+    unseen = np.full_like(centres, np.nan)  # no profile: the plane, unchanged
+    assert np.isnan(profile_ahead((centres, unseen), 0.1, reach_m=20.0)[1]).all()
 
 
 def test_texture_is_the_high_pass_of_grey():

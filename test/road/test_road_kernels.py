@@ -91,14 +91,16 @@ def test_bin_levels_kernel_is_the_reference(monkeypatch, seed):
         assert np.array_equal(a, b, equal_nan=True)
 
 
-@pytest.mark.parametrize('profile', ['measured', 'plane'])
-def test_face_scores_kernel_is_the_reference(monkeypatch, profile):
+@pytest.mark.parametrize(('road', 'profile'), [('curve', 'measured'), ('curve', 'plane'),
+                                               ('ramp', 'measured')])
+def test_face_scores_kernel_is_the_reference(monkeypatch, road, profile):
     # Every obstacle of an obstacle scene and a wall of ground, scored by the kernel and by
-    # numpy: the same correlations (one pass of sums against two: to 1e-9).
+    # numpy: the same correlations (one pass of sums against two: to 1e-9); on a ramp, the
+    # ground's rays cut the rising profile.
     from farm_stereo_depth.road import evidence
     from farm_stereo_depth.synthetic import SceneSpec, render_scene
 
-    scene = render_scene(SceneSpec(road='curve', weather='sunny', seed=11, obstacles=5))
+    scene = render_scene(SceneSpec(road=road, weather='sunny', seed=11, obstacles=5))
     depth = scene.depth_gt_m.copy()
     middle = depth[:, 260:380]
     middle[(middle > 11.0) & (middle < 17.0)] = 11.0
@@ -106,8 +108,6 @@ def test_face_scores_kernel_is_the_reference(monkeypatch, profile):
     original = evidence._scores_compiled
 
     def both(pixels, calibration, origin, rotation, profile_m, levels):
-        if profile == 'plane':
-            profile_m = (profile_m[0], np.full_like(profile_m[1], np.nan))
         compiled = original(pixels, calibration, origin, rotation, profile_m, levels)
         reference = evidence.face_scores_numpy(pixels, calibration, origin, rotation,
                                                profile_m, levels)
@@ -115,6 +115,10 @@ def test_face_scores_kernel_is_the_reference(monkeypatch, profile):
         return compiled
 
     monkeypatch.setattr(evidence, '_scores_compiled', both)
+    if profile == 'plane':  # no bin seen: the ground is the road plane
+        from farm_stereo_depth.road import estimator
+        monkeypatch.setattr(estimator, 'profile_ahead', lambda profile_m, grade, reach_m: (
+            profile_m[0], np.full_like(profile_m[1], np.nan)))
     result = RoadEstimator().update(depth, scene.calibration, images=(scene.left, scene.right))
     assert len(calls) == len(result.obstacles) + result.dismissed >= 3
     for compiled, reference in calls:
