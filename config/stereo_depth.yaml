@@ -265,6 +265,13 @@
     # when its face beats the ground by this much (needs the matches: the node, bag process, pair
     # and eval pass them) [0 .. 2]
     obstacle_unconfirmed_margin: 0.1
+    # an obstacle's sides are peeled, 4 image columns at a time from the outside in, while the
+    # images do not match them better at the depth map's disparities than at any farther away (a
+    # dense map spreads a near face over a plain background beside it; with obstacle_image_check)
+    obstacle_side_check: true
+    # a side's columns stay when their correlation at the face beats their best at a farther
+    # disparity by more than this (normalised cross-correlation, 0..2) [0 .. 2]
+    obstacle_side_margin: 0.05
     # cell size of the occupancy grid, m [0.02 .. 5]
     road_grid_cell_m: 0.1
     # width of the occupancy grid across the road, centred on the camera, m [1 .. 200]

@@ -35,7 +35,7 @@ from numpy.typing import NDArray
 
 from ..pipeline.calibration import Calibration
 from .errors import RoadInputError
-from .evidence import confirming_matches, face_evidence, profile_ahead
+from .evidence import confirming_matches, face_evidence, profile_ahead, side_columns
 from .grid import occupancy_grid
 from .obstacles import (
     AZIMUTH_BIN_PX,
@@ -43,6 +43,7 @@ from .obstacles import (
     PassBuffers,
     PointPass,
     PolarGrid,
+    describe_obstacle,
     find_obstacle_cells,
     measure_obstacles,
     point_pass,
@@ -361,7 +362,10 @@ class RoadEstimator:
                      rotation: NDArray[np.float64], stride_px: int,
                      matches: tuple[NDArray[Any], NDArray[Any]] | None,
                      profile: ProfileFit | None) -> tuple[list[Obstacle], ObstaclePoints]:
-        """Drop the obstacles that the images explain as the ground; number the rest 1, 2..."""
+        """Drop the obstacles the images explain as the ground and peel the sides they deny.
+
+        The rest are numbered 1, 2, ... by distance.
+        """
         left, right = images
         far_grade = profile.grade_after if profile is not None else 0.0
         profile_m = profile_ahead((self._bins.centre_m, self._bins.level_m), far_grade,
@@ -369,24 +373,49 @@ class RoadEstimator:
         margin = self.params.obstacle_image_margin
         confirmed = (confirming_matches(matches, points, depth, calibration, stride_px)
                      if matches is not None else None)
-        kept: list[Obstacle] = []
-        new_id = np.zeros(max((o.id for o in obstacles), default=0) + 1, np.int32)
+        survivors: list[tuple[Obstacle, NDArray[np.intp]]] = []
         for obstacle in obstacles:
-            evidence = face_evidence(left, right, depth,
-                                     points.pixel_xy[points.obstacle_id == obstacle.id],
-                                     stride_px, calibration, origin, rotation, profile_m)
+            members = np.flatnonzero(points.obstacle_id == obstacle.id)
+            evidence = face_evidence(left, right, depth, points.pixel_xy[members], stride_px,
+                                     calibration, origin, rotation, profile_m)
             needed = margin
             if confirmed is not None and confirmed[obstacle.id] == 0:
                 needed = max(margin, self.params.obstacle_unconfirmed_margin)
-            if not evidence.is_ground(needed):
-                kept.append(replace(obstacle, id=len(kept) + 1))
-                new_id[obstacle.id] = len(kept)
-        members = new_id[points.obstacle_id] > 0
+            if evidence.is_ground(needed):
+                continue
+            if self.params.obstacle_side_check:
+                obstacle, members = self._peel_sides(obstacle, members, points, images, depth,
+                                                     calibration, stride_px)
+            survivors.append((obstacle, members))
+        survivors.sort(key=lambda item: item[0].distance_m)
+        kept = [replace(obstacle, id=number) for number, (obstacle, _) in
+                enumerate(survivors, start=1)]
+        members = np.concatenate([np.zeros(0, np.intp), *(m for _, m in survivors)])
+        new_id = np.repeat(np.arange(1, len(survivors) + 1, dtype=np.int32),
+                           [m.size for _, m in survivors]).astype(np.int32)
         return kept, ObstaclePoints(
             points_m=points.points_m[members], road_m=points.road_m[members],
-            height_m=points.height_m[members],
-            obstacle_id=new_id[points.obstacle_id[members]],
+            height_m=points.height_m[members], obstacle_id=new_id,
             pixel_xy=points.pixel_xy[members])
+
+    def _peel_sides(self, obstacle: Obstacle, members: NDArray[np.intp],
+                    points: ObstaclePoints, images: tuple[NDArray[Any], NDArray[Any]],
+                    depth: NDArray[np.floating], calibration: Calibration,
+                    stride_px: int) -> tuple[Obstacle, NDArray[np.intp]]:
+        """Return the obstacle without the side columns the images deny, measured again.
+
+        Unchanged when nothing is peeled, or too little (``obstacle_min_pixels``) would stay.
+        """
+        keep = side_columns(images[0], images[1], depth, points.pixel_xy[members], stride_px,
+                            calibration, self.params.obstacle_side_margin)
+        if keep.all() or keep.sum() * stride_px ** 2 < self.params.obstacle_min_pixels:
+            return obstacle, members
+        members = members[keep]
+        road = points.road_m[members]
+        pixels = points.pixel_xy[members]
+        return describe_obstacle(road[:, 0], road[:, 1], points.height_m[members],
+                                 pixels[:, 0], pixels[:, 1], stride_px=stride_px,
+                                 focal_px=calibration.fx_px), members
 
     def _lost(self, reason: str, shape: tuple[int, ...], stride_px: int,
               timings: dict[str, float], start: float) -> RoadResult:

@@ -54,6 +54,22 @@ there; level, the rays far up it passed over it), the false obstacles in the 66 
 went from 11 to 0 (13 -> 0 on the other seeds; the cut alone: 11 -> 2, 13 -> 1), in the
 obstacle pairs 5 -> 5 (2 -> 2), with as many obstacles found (24 of 28, 23 of 29) and none
 lost on the exact depth; on SGBM's map 29 -> 2 in the farm pairs.
+
+An obstacle the images keep is then peeled at its sides (:func:`side_columns`,
+``obstacle_side_check``): a dense map spreads a thin face over a plain background beside it
+(fence posts 8-11 cm wide and trunks came out 0.9-1.3 m wide, against the hazy tree line), so
+that most of the obstacle found was background and it counted as missed. Each group of
+:data:`SIDE_GROUP_PX` columns from either side inwards must match better at the map's
+disparities than at every disparity farther away (by ``obstacle_side_margin``, 0.05), or it
+goes; the obstacle is measured again from what stays. On the suite's 18 obstacle pairs with the
+``support`` map (other seeds in brackets) that found 26 of 28 obstacles instead of 24 (25 of 29
+instead of 23), placed 11 instead of 9 (6 instead of 7), and left 3 false obstacles instead of
+5 (0 instead of 2); none appeared in the 66 farm pairs. Its cost is on the exact depth, where
+it peels 3% of the obstacles' points (placing 22 of 28 instead of 24; 24 of 29 as before on the
+other seeds), nine tenths of them on left sides: there the background just beside the outline
+is hidden from the right camera, and the high-pass carries it into the outline's pixels. A
+blur from inside the outline only lost the plain sides instead; a stricter rule on the left
+side lost the halos there.
 """
 
 from __future__ import annotations
@@ -68,11 +84,11 @@ from numpy.typing import NDArray
 
 from ..pipeline import kernels
 from ..pipeline.calibration import Calibration
-from .kernels import face_scores_kernel
+from .kernels import face_scores_kernel, ground_cut_kernel, shift_scores_kernel
 
-__all__ = ['BLUR_SIGMA_PX', 'GROUND_LEVELS_M', 'MAX_PIXELS', 'FaceEvidence',
+__all__ = ['BLUR_SIGMA_PX', 'GROUND_LEVELS_M', 'MAX_PIXELS', 'SIDE_GROUP_PX', 'FaceEvidence',
            'confirming_matches', 'face_evidence', 'grey_u8', 'ground_cut_depth',
-           'ground_disparity', 'profile_ahead', 'texture_image']
+           'ground_disparity', 'profile_ahead', 'side_columns', 'texture_image']
 
 #: The high pass: grey less its Gaussian blur of this sigma, px, over 3 sigma either side.
 BLUR_SIGMA_PX = 2.0
@@ -83,6 +99,14 @@ GROUND_LEVELS_M = np.round(np.arange(-0.2, 0.8 + 1e-9, 0.05), 2)
 MAX_PIXELS = 512
 #: Fewest pixels seeing both the face and the ground for a judgement (fewer: kept).
 MIN_PIXELS = 30
+#: An obstacle's sides are judged in groups of this many image columns, px ...
+SIDE_GROUP_PX = 4
+#: ... each against every disparity from the rig's offset to its face's less this, px ...
+FARTHER_GAP_PX = 1.0
+#: ... in steps of this, px.
+FARTHER_STEP_PX = 0.5
+#: A side group with fewer pixels than this is too small to hold the face: it is peeled.
+MIN_SIDE_PIXELS = 12
 #: A ground level is scored only when it sees this share of the pixels (the rest lies above
 #: its horizon or off the right image).
 MIN_SEEN_SHARE = 0.9
@@ -163,7 +187,16 @@ def ground_disparity(calibration: Calibration, origin_m: NDArray[np.float64],
                     (np.asarray(v_px, np.float64) - calibration.cy_px) / calibration.fy_px,
                     np.ones(len(u_px))], axis=1)
     along = ray @ rotation  # each ray's forward, left, up per metre of depth
-    depth = ground_cut_depth(along, rotation.T @ origin_m, profile_m, levels_m)
+    if kernels.enabled():
+        distance, height = profile_m
+        seen = np.isfinite(height)
+        depth = np.empty((len(levels_m), len(u_px)))
+        ground_cut_kernel(np.ascontiguousarray(along), rotation.T @ origin_m,
+                          np.ascontiguousarray(np.asarray(distance, np.float64)[seen]),
+                          np.ascontiguousarray(np.asarray(height, np.float64)[seen]),
+                          np.ascontiguousarray(levels_m, np.float64), depth)
+    else:
+        depth = ground_cut_depth(along, rotation.T @ origin_m, profile_m, levels_m)
     with np.errstate(divide='ignore', invalid='ignore'):
         disparity: NDArray[np.float64] = (calibration.focal_baseline_px_m / depth
                                           + calibration.disparity_offset_px)
@@ -370,6 +403,110 @@ def face_evidence(left_image: NDArray[Any], right_image: NDArray[Any],
     best = int(np.nanargmax(ground_scores))
     return FaceEvidence(float(face_score), float(ground_scores[best]), float(levels[best]),
                         int(xs.size))
+
+
+def side_columns(left_image: NDArray[Any], right_image: NDArray[Any],
+                 depth_m: NDArray[np.floating], pixel_xy: NDArray[np.integer], stride_px: int,
+                 calibration: Calibration, margin: float) -> NDArray[np.bool_]:
+    """Which of an obstacle's points to keep once the sides the images deny are peeled.
+
+    A dense map spreads a near face over the background beside it, the more so where that
+    background is plain (a post against the hazy tree line comes out a metre wide). So the
+    obstacle's pixels are taken in groups of :data:`SIDE_GROUP_PX` image columns, from each
+    side inwards, and each group is matched from the images as in :func:`face_evidence`: at
+    the depth map's disparities, and at each disparity farther away than its face (from the
+    rig's offset up to :data:`FARTHER_GAP_PX` short of the face, every
+    :data:`FARTHER_STEP_PX`). A group whose face does not beat its best farther disparity by
+    more than ``margin`` (or that holds fewer than :data:`MIN_SIDE_PIXELS` pixels) is
+    peeled; the first group that does stops the peeling on that side. Inside, the obstacle
+    is kept as it is, plain parts included; and if no group holds the face, nothing is peeled.
+
+    Parameters
+    ----------
+    left_image, right_image, depth_m, stride_px, calibration
+        As for :func:`face_evidence`.
+    pixel_xy : ndarray of int, shape (N, 2)
+        The obstacle's sampled pixels.
+    margin : float
+        Correlation (0..2) by which the face must beat the farther disparities.
+
+    Returns
+    -------
+    ndarray of bool, shape (N,)
+
+    """
+    height, width = depth_m.shape
+    step = max(int(stride_px), 1)
+    dy, dx = np.divmod(np.arange(step * step), step)
+    xs = (pixel_xy[:, 0:1] + dx[None, :]).ravel()
+    ys = (pixel_xy[:, 1:2] + dy[None, :]).ravel()
+    inside = (xs < width) & (ys < height)
+    xs, ys = xs[inside], ys[inside]
+    with np.errstate(divide='ignore', invalid='ignore'):
+        face = (calibration.focal_baseline_px_m / np.asarray(depth_m[ys, xs], np.float64)
+                + calibration.disparity_offset_px)
+    usable = np.isfinite(face)
+    keep = np.ones(pixel_xy.shape[0], bool)
+    if not usable.any():
+        return keep
+    xs, ys, face = xs[usable], ys[usable], face[usable]
+    rows = (int(ys.min()), int(ys.max()) + 1)
+    left_tex, top, first = _texture_crop(left_image, rows, (int(xs.min()), int(xs.max()) + 1))
+    left = left_tex[ys - top, xs - first].astype(np.float64)
+    # The right image from the nearest face's match to the pixels' (every hypothesis is the
+    # face or farther).
+    nearest = max(int(np.floor(xs.min() - face.max())) - 1, 0)
+    right_tex, top_r, first_r = _texture_crop(right_image, rows, (nearest, int(xs.max()) + 2))
+    right_rows = (ys - top_r).astype(np.intp)
+    group = xs // SIDE_GROUP_PX
+    order = np.argsort(group, kind='stable')
+    groups, starts = np.unique(group[order], return_index=True)
+    ends = np.append(starts[1:], order.size)
+    scores_of = _shift_scores_compiled if kernels.enabled() else shift_scores_numpy
+
+    def holds_face(index: int) -> bool:
+        members = order[starts[index]:ends[index]]
+        if members.size < MIN_SIDE_PIXELS:
+            return False
+        farther = np.arange(calibration.disparity_offset_px + 0.5 * FARTHER_STEP_PX,
+                            float(np.median(face[members])) - FARTHER_GAP_PX, FARTHER_STEP_PX)
+        pixels = _Pixels(xs[members], ys[members], right_rows[members], face[members],
+                         left[members], right_tex, first_r, width)
+        scores = scores_of(pixels, farther)
+        if not np.isfinite(scores[0]):
+            return False
+        others = scores[1:][np.isfinite(scores[1:])]
+        return not (others.size and scores[0] - others.max() <= margin)
+
+    count = groups.size
+    low = next((i for i in range(count) if holds_face(i)), None)
+    if low is None:
+        return keep
+    high = next(i for i in range(count - 1, -1, -1) if i == low or holds_face(i))
+    columns = pixel_xy[:, 0] // SIDE_GROUP_PX
+    return np.asarray((columns >= groups[low]) & (columns <= groups[high]), bool)
+
+
+def shift_scores_numpy(pixels: _Pixels, shifts: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Return the correlations at the face's disparities (first) and at each uniform shift."""
+    x = pixels.xs.astype(np.float64)
+    x_right = np.concatenate([(x - pixels.face)[None, :], x[None, :] - shifts[:, None]])
+    right = _sample_rows(pixels.right, x_right - pixels.first, pixels.rows,
+                         valid=(x_right >= 0) & (x_right <= pixels.width - 1))
+    return _correlation(pixels.left, right)
+
+
+def _shift_scores_compiled(pixels: _Pixels, shifts: NDArray[np.float64]) -> NDArray[np.float64]:
+    """:func:`shift_scores_numpy` by :func:`.kernels.shift_scores_kernel`."""
+    scores = np.empty(shifts.shape[0] + 1)
+    shift_scores_kernel(np.ascontiguousarray(pixels.left, np.float64), pixels.right,
+                        np.ascontiguousarray(pixels.xs, np.int64),
+                        np.ascontiguousarray(pixels.rows, np.int64),
+                        np.ascontiguousarray(pixels.face, np.float64),
+                        np.ascontiguousarray(shifts, np.float64),
+                        np.array([float(pixels.width), float(pixels.first), MIN_SEEN_SHARE]),
+                        scores)
+    return scores
 
 
 @dataclass(frozen=True)

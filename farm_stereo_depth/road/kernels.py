@@ -22,7 +22,7 @@ from numpy.typing import NDArray
 from ..pipeline.kernels.jit import compiled
 
 __all__ = ['bin_levels_kernel', 'corridor_moments_kernel', 'face_scores_kernel',
-           'free_cells_kernel', 'point_pass_kernel']
+           'free_cells_kernel', 'ground_cut_kernel', 'point_pass_kernel', 'shift_scores_kernel']
 
 
 @compiled
@@ -375,6 +375,19 @@ def _ground_cut(forward: float, up: float, base_x: float, base_z: float, level: 
 
 
 @compiled
+def ground_cut_kernel(along: NDArray[np.float64], base: NDArray[np.float64],
+                      distance: NDArray[np.float64], height: NDArray[np.float64],
+                      levels: NDArray[np.float64], out: NDArray[np.float64]) -> None:
+    """Fill ``out`` (L, N) as :func:`.evidence.ground_cut_depth` does (the profile's seen bins)."""
+    use_profile = distance.shape[0] >= 2
+    for k in range(levels.shape[0]):
+        for i in range(along.shape[0]):
+            depth = _ground_cut(along[i, 0], along[i, 2], base[0], base[2], levels[k],
+                                distance, height, use_profile)
+            out[k, i] = depth if depth > 0 and depth < math.inf else math.nan
+
+
+@compiled
 def face_scores_kernel(left: NDArray[np.float64], right: NDArray[np.float32],
                        xs: NDArray[np.int64], rows: NDArray[np.int64],
                        face: NDArray[np.float64], along: NDArray[np.float64],
@@ -408,6 +421,50 @@ def face_scores_kernel(left: NDArray[np.float64], right: NDArray[np.float32],
                 if not (depth > 0 and depth < math.inf):
                     continue
                 d = focal_baseline / depth + offset
+            x = xs[i] - d
+            if not (x >= 0.0 and x <= width - 1):
+                continue
+            xc = x - first
+            column = math.floor(xc)
+            if column < 0 or column > crop_width - 2:
+                continue
+            t = xc - column
+            j = int(column)
+            b = (1.0 - t) * right[rows[i], j] + t * right[rows[i], j + 1]
+            a = left[i]
+            count += 1
+            sa += a
+            sb += b
+            saa += a * a
+            sbb += b * b
+            sab += a * b
+        if count < share * n or count == 0:
+            scores[k] = math.nan
+            continue
+        va = saa - sa * sa / count
+        vb = sbb - sb * sb / count
+        scores[k] = (sab - sa * sb / count) / math.sqrt(va * vb + 1e-9)
+
+
+@compiled
+def shift_scores_kernel(left: NDArray[np.float64], right: NDArray[np.float32],
+                        xs: NDArray[np.int64], rows: NDArray[np.int64],
+                        face: NDArray[np.float64], shifts: NDArray[np.float64],
+                        c: NDArray[np.float64], scores: NDArray[np.float64]) -> None:
+    """Score pixels at their face disparities and at each uniform shift.
+
+    See :func:`.evidence.shift_scores_numpy`. ``left``, ``right``, ``xs``, ``rows``, ``face``
+    as for :func:`face_scores_kernel`; ``c``: image width, crop's first column, share seen.
+    ``scores[0]`` is the face's, ``scores[1 + k]`` that of disparity ``shifts[k]`` for all.
+    """
+    n = xs.shape[0]
+    width, first, share = c[0], c[1], c[2]
+    crop_width = right.shape[1]
+    for k in range(shifts.shape[0] + 1):
+        count = 0
+        sa = sb = saa = sbb = sab = 0.0
+        for i in range(n):
+            d = face[i] if k == 0 else shifts[k - 1]
             x = xs[i] - d
             if not (x >= 0.0 and x <= width - 1):
                 continue

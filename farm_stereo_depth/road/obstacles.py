@@ -42,7 +42,8 @@ from .kernels import point_pass_kernel
 from .result import Obstacle
 
 __all__ = ['FACE_SHARE', 'FaceTest', 'ObstacleCells', 'PassBuffers', 'PointPass', 'PolarGrid',
-           'RoadPoints', 'find_obstacle_cells', 'measure_obstacles', 'point_pass',
+           'RoadPoints', 'describe_obstacle', 'find_obstacle_cells', 'measure_obstacles',
+           'point_pass',
            'point_pass_numpy', 'profile_height']
 
 #: Shortest range bin, m.
@@ -466,6 +467,33 @@ def _quantiles(values: NDArray[np.float64], shares: tuple[float, ...]) -> tuple[
     return tuple(out)
 
 
+def describe_obstacle(forward_m: NDArray[np.floating], left_m: NDArray[np.floating],
+                      height_m: NDArray[np.floating], u_px: NDArray[np.integer],
+                      v_px: NDArray[np.integer], *, stride_px: int,
+                      focal_px: float) -> Obstacle:
+    """Describe one obstacle from its face points (sampled every ``stride_px``); its id is 0.
+
+    Its position is the middle of its points on the road (2nd to 98th percentiles), its width
+    their extent across it (and the ``stride_px`` columns the widest point stands for), its
+    distance the :data:`NEAR_PERCENTILE` th percentile of their ranges.
+    """
+    x = np.asarray(forward_m, np.float64)
+    y = np.asarray(left_m, np.float64)
+    ranges = np.sqrt(x * x + y * y)
+    low, high = _quantiles(y, (0.02, 0.98))
+    near, far = _quantiles(x, (0.02, 0.98))
+    closest, middle = _quantiles(ranges, (0.01 * NEAR_PERCENTILE, 0.5))
+    # A point stands for stride_px columns: the face is that much wider than its points.
+    footprint = stride_px * middle / focal_px
+    u, v = np.asarray(u_px), np.asarray(v_px)
+    return Obstacle(
+        id=0, forward_m=0.5 * (near + far), left_m=0.5 * (low + high),
+        width_m=high - low + footprint, height_m=float(np.max(height_m)), distance_m=closest,
+        pixels=int(x.size) * stride_px * stride_px,
+        bbox_px=(int(u.min()), int(v.min()), int(u.max()) + stride_px - 1,
+                 int(v.max()) + stride_px - 1))
+
+
 def measure_obstacles(cells: ObstacleCells, points: RoadPoints, *, stride_px: int,
                       focal_px: float,
                       min_pixels: int) -> tuple[list[Obstacle], NDArray[np.bool_]]:
@@ -487,23 +515,10 @@ def measure_obstacles(cells: ObstacleCells, points: RoadPoints, *, stride_px: in
         pixels = int(members.size) * stride_px * stride_px
         if pixels < min_pixels:
             continue
-        x = points.forward_m[members].astype(np.float64)
-        y = points.left_m[members].astype(np.float64)
-        h = points.height_m[members].astype(np.float64)
-        ranges = np.sqrt(x * x + y * y)
-        low, high = _quantiles(y, (0.02, 0.98))
-        near, far = _quantiles(x, (0.02, 0.98))
-        closest, middle = _quantiles(ranges, (0.01 * NEAR_PERCENTILE, 0.5))
-        # A point stands for stride_px columns: the face is that much wider than its points.
-        footprint = stride_px * middle / focal_px
-        u = points.u_px[members]
-        v = points.v_px[members]
-        obstacle = Obstacle(
-            id=0, forward_m=0.5 * (near + far), left_m=0.5 * (low + high),
-            width_m=high - low + footprint, height_m=float(h.max()),
-            distance_m=closest, pixels=pixels,
-            bbox_px=(int(u.min()), int(v.min()), int(u.max()) + stride_px - 1,
-                     int(v.max()) + stride_px - 1))
+        obstacle = describe_obstacle(points.forward_m[members], points.left_m[members],
+                                     points.height_m[members], points.u_px[members],
+                                     points.v_px[members], stride_px=stride_px,
+                                     focal_px=focal_px)
         found.append((obstacle.distance_m, obstacle, members))
     found.sort(key=lambda item: item[0])
     obstacles = []

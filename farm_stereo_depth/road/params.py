@@ -95,6 +95,15 @@ class RoadParams:
         0.1, 'an obstacle on which no sparse match agrees with the depth map (within 1 px) is '
         'kept only when its face beats the ground by this much (needs the matches: the node, '
         'bag process, pair and eval pass them)', low=0.0, high=2.0)
+    obstacle_side_check: bool = param_field(
+        True, "an obstacle's sides are peeled, 4 image columns at a time from the outside in, "
+        "while the images do not match them better at the depth map's disparities than at any "
+        'farther away (a dense map spreads a near face over a plain background beside it; '
+        'with obstacle_image_check)')
+    obstacle_side_margin: float = param_field(
+        0.05, "a side's columns stay when their correlation at the face beats their best at a "
+        'farther disparity by more than this (normalised cross-correlation, 0..2)', low=0.0,
+        high=2.0)
     road_grid_cell_m: float = param_field(0.1, 'cell size of the occupancy grid, m', low=0.02,
                                      high=5.0)
     road_grid_width_m: float = param_field(

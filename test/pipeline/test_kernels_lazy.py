@@ -34,7 +34,7 @@ def test_a_kernel_module_imported_after_the_first_kernel_call_is_compiled_too():
                           timeout=600, check=False)
     assert done.returncode == 0, done.stderr[-2000:]
     made, total = (int(n) for n in done.stdout.split())
-    assert made == total == 5  # every road kernel, the face scores included
+    assert made == total == 7  # every road kernel, the images' checks included
 
 
 # The loader waits for the owner's first frame before it loads (the load holds the interpreter

@@ -1,7 +1,10 @@
 """The check of each obstacle against the images: ground stood up by the depth is dismissed."""
 
+import math
+
 import numpy as np
 import pytest
+import scipy.ndimage as ndi
 
 from farm_stereo_depth.road import (
     RoadEstimator,
@@ -15,7 +18,7 @@ from farm_stereo_depth.road.evidence import (
     ground_disparity,
     texture_image,
 )
-from farm_stereo_depth.synthetic import SceneSpec, render_scene
+from farm_stereo_depth.synthetic import ObstacleSpec, SceneSpec, render_scene
 
 from .conftest import CALIBRATION, Road, depth_map
 
@@ -63,12 +66,19 @@ def test_real_obstacles_stand_the_check_and_are_numbered_afresh(obstacle_scene):
     scene = obstacle_scene
     blind = RoadEstimator().update(scene.depth_gt_m, scene.calibration)
     assert len(blind.obstacles) >= 3
-    checked = RoadEstimator().update(scene.depth_gt_m, scene.calibration,
-                                     images=(scene.left, scene.right))
+    whole = RoadParams(obstacle_side_check=False)
+    checked = RoadEstimator(whole).update(scene.depth_gt_m, scene.calibration,
+                                          images=(scene.left, scene.right))
     assert checked.dismissed == 0
     assert [o.forward_m for o in checked.obstacles] == [o.forward_m for o in blind.obstacles]
+    # Peeling their sides keeps every one of them where it stands.
+    peeled = RoadEstimator().update(scene.depth_gt_m, scene.calibration,
+                                    images=(scene.left, scene.right))
+    assert len(peeled.obstacles) == len(blind.obstacles)
+    for a, b in zip(peeled.obstacles, blind.obstacles, strict=True):
+        assert math.hypot(a.forward_m - b.forward_m, a.left_m - b.left_m) < 0.25
     # Grey images are as good as RGB (the bag tools pass grey).
-    grey = RoadEstimator().update(
+    grey = RoadEstimator(whole).update(
         scene.depth_gt_m, scene.calibration,
         images=tuple(np.asarray(img.mean(axis=2), np.uint8) for img in (scene.left, scene.right)))
     assert len(grey.obstacles) == len(blind.obstacles)
@@ -137,6 +147,45 @@ def test_the_profile_goes_on_at_its_fitted_grade_past_its_last_bin():
     assert np.isnan(profile_ahead((centres, unseen), 0.1, reach_m=20.0)[1]).all()
 
 
+@pytest.mark.parametrize('forward_m', [9.0, 12.0])
+def test_a_post_the_depth_spreads_over_the_plain_background_is_peeled_back(forward_m):
+    # A dense map spreads a thin face over a plain background beside it: here 10 px either
+    # side of a fence post 11 cm wide, against the hazy field behind it. The images match those
+    # columns no better at the post's disparity than farther away, so they are peeled.
+    post = ObstacleSpec('fence_post', forward_m=forward_m, lateral_m=2.5, height_m=1.3)
+    scene = render_scene(SceneSpec(road='straight', weather='cloudy', seed=3,
+                                   placed_obstacles=(post,)))
+    truth = scene.obstacles[0]
+    on_post = scene.obstacle_ids == 0
+    depth = scene.depth_gt_m.copy()
+    post_m = float(np.nanmedian(depth[on_post]))
+    beside = ndi.binary_dilation(on_post, np.ones((1, 21), bool)) & ~on_post & (
+        depth > post_m + 1.0)
+    depth[beside] = post_m
+    images = (scene.left, scene.right)
+
+    def found(params):
+        result = RoadEstimator(params).update(depth, scene.calibration, images=images)
+        assert len(result.obstacles) == 1
+        points = result.obstacle_points
+        stride = params.road_sample_stride_px  # the obstacle points stand for stride^2 pixels
+        assert points.pixel_xy.shape[0] * stride ** 2 == result.obstacles[0].pixels
+        return result.obstacles[0]
+
+    wide = found(RoadParams(obstacle_side_check=False))
+    assert wide.width_m > 3 * truth.width_m
+    peeled = found(RoadParams())
+    # What stays is the post and the columns its outline reaches in the high-passed images
+    # (3 sigma, 6 px) rounded to the groups of 4 columns: at most 0.2 m more.
+    assert truth.width_m <= peeled.width_m + 0.03 and peeled.width_m < truth.width_m + 0.2
+    assert peeled.width_m < 0.6 * wide.width_m
+    assert math.hypot(-peeled.left_m - truth.x_m, peeled.forward_m - truth.y_m) < 0.15
+    # On the exact depth, the post keeps its width.
+    exact = RoadEstimator().update(scene.depth_gt_m, scene.calibration, images=images)
+    assert len(exact.obstacles) == 1
+    assert exact.obstacles[0].width_m == pytest.approx(truth.width_m, abs=0.05)
+
+
 def test_texture_is_the_high_pass_of_grey():
     rng = np.random.default_rng(0)
     image = rng.integers(0, 256, (60, 80, 3), dtype=np.uint8)
@@ -158,7 +207,10 @@ def test_evidence_judgement():
                                      {'obstacle_image_margin': 3.0},
                                      {'obstacle_image_margin': 'small'},
                                      {'obstacle_image_check': 'yes'},
-                                     {'obstacle_unconfirmed_margin': -1.0}])
+                                     {'obstacle_unconfirmed_margin': -1.0},
+                                     {'obstacle_side_margin': -0.1},
+                                     {'obstacle_side_margin': 2.5},
+                                     {'obstacle_side_check': 'no'}])
 def test_bad_image_check_parameters_are_refused(changes):
     with pytest.raises(RoadParameterError):
         RoadParams().with_changes(**changes)

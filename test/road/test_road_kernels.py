@@ -125,3 +125,59 @@ def test_face_scores_kernel_is_the_reference(monkeypatch, road, profile):
         assert np.array_equal(np.isnan(compiled), np.isnan(reference))
         np.testing.assert_allclose(compiled, reference, rtol=1e-9, atol=1e-9, equal_nan=True)
         assert np.isfinite(reference).sum() > 5
+
+
+def test_ground_cut_kernel_is_the_reference():
+    # Rays of every direction of a 640x480 view cut with a ramp's profile (measured bins with
+    # holes, a knee, a climb past the last bin) and the plane, at levels from below the road
+    # to above the camera: the same depths, NaN where no cut, to 1e-9.
+    from farm_stereo_depth.road import evidence
+    from farm_stereo_depth.road.kernels import ground_cut_kernel
+
+    rng = np.random.default_rng(5)
+    u, v = rng.uniform(0, 640, 3000), rng.uniform(0, 480, 3000)
+    pitch = np.radians(8.0)
+    optical_in_road = np.array([[0.0, -np.sin(pitch), np.cos(pitch)], [-1.0, 0.0, 0.0],
+                                [0.0, -np.cos(pitch), -np.sin(pitch)]])
+    ray = np.stack([(u - 319.5) / 700.0, (v - 239.5) / 700.0, np.ones_like(u)], 1)
+    along = np.ascontiguousarray(ray @ optical_in_road.T)
+    base = np.array([0.0, 0.0, -1.3])  # the camera 1.3 m above the road frame's origin
+    centres = np.arange(0.5, 20.0)
+    levels_m = np.where(centres > 8.0, 0.08 * (centres - 8.0), 0.0) + rng.normal(0, 0.01, 20)
+    levels_m[[2, 11, 17]] = np.nan
+    profiles = [evidence.profile_ahead((centres, levels_m), 0.08, reach_m=20.0),
+                (centres, np.full(20, np.nan))]
+    levels = np.array([-0.2, 0.0, 0.35, 0.8, 2.0])
+    for distance, height in profiles:
+        reference = evidence.ground_cut_depth(along, base, (distance, height), levels)
+        seen = np.isfinite(height)
+        compiled = np.empty_like(reference)
+        ground_cut_kernel(along, base, np.ascontiguousarray(distance[seen]),
+                          np.ascontiguousarray(height[seen]), levels, compiled)
+        assert np.array_equal(np.isnan(compiled), np.isnan(reference))
+        np.testing.assert_allclose(compiled, reference, rtol=1e-9, equal_nan=True)
+        assert 0.2 < np.isfinite(reference).mean() < 0.9  # rays above the road and below it
+
+
+def test_shift_scores_kernel_is_the_reference(monkeypatch):
+    # Every side group of every obstacle of an obstacle scene, scored by the kernel and by
+    # numpy: the same correlations at the face and at each farther disparity (to 1e-9).
+    from farm_stereo_depth.road import evidence
+    from farm_stereo_depth.synthetic import SceneSpec, render_scene
+
+    scene = render_scene(SceneSpec(road='curve', weather='cloudy', seed=12, obstacles=6))
+    calls = []
+    original = evidence._shift_scores_compiled
+
+    def both(pixels, shifts):
+        compiled = original(pixels, shifts)
+        calls.append((compiled, evidence.shift_scores_numpy(pixels, shifts)))
+        return compiled
+
+    monkeypatch.setattr(evidence, '_shift_scores_compiled', both)
+    result = RoadEstimator().update(scene.depth_gt_m, scene.calibration,
+                                    images=(scene.left, scene.right))
+    assert len(result.obstacles) >= 3 and len(calls) >= 2 * len(result.obstacles)
+    for compiled, reference in calls:
+        assert np.array_equal(np.isnan(compiled), np.isnan(reference))
+        np.testing.assert_allclose(compiled, reference, rtol=1e-9, atol=1e-9, equal_nan=True)
