@@ -107,9 +107,25 @@ def warm_up(params: PipelineParams | None = None) -> float:
     with kernels.forced(), StereoPipeline(base, threads=1) as pipeline:
         pipeline.process(left, right, calibration)
     road_depth, road_calibration = _road_depth()
-    with kernels.forced():
-        RoadEstimator().update(road_depth, road_calibration)
+    with kernels.forced():  # with images, as the node runs it: its checks use kernels too
+        RoadEstimator().update(road_depth, road_calibration,
+                               images=_road_images(road_depth, road_calibration))
     return time.perf_counter() - start
+
+
+def _road_images(depth_m: np.ndarray, calibration: Calibration) -> tuple[np.ndarray, np.ndarray]:
+    """Make a textured pair that shows ``depth_m`` (its box passes the road stage's checks)."""
+    import cv2
+
+    noise = np.random.default_rng(0).integers(0, 256, depth_m.shape, dtype=np.uint8)
+    left = np.asarray(cv2.GaussianBlur(noise, (5, 5), 1.0), np.uint8)
+    with np.errstate(divide='ignore', invalid='ignore'):
+        disparity = np.nan_to_num(calibration.focal_baseline_px_m / depth_m, nan=0.0)
+    rows, columns = np.indices(depth_m.shape, dtype=np.float32)
+    map_x = np.asarray(columns + disparity, np.float32)
+    right = np.asarray(cv2.remap(left, map_x, np.asarray(rows, np.float32), cv2.INTER_LINEAR,
+                                 borderMode=cv2.BORDER_REFLECT_101), np.uint8)
+    return left, right
 
 
 def warm_up_methods(methods: Sequence[str] = WARMUP_METHODS,

@@ -37,6 +37,25 @@ def test_a_kernel_module_imported_after_the_first_kernel_call_is_compiled_too():
     assert made == total == 7  # every road kernel, the images' checks included
 
 
+# The warm-up must run every road kernel, or the first obstacle a node sees would compile the
+# images' checks (seconds on a fresh install) inside its worker.
+_WARM_UP_COVERS = """
+from farm_stereo_depth.pipeline.warmup import warm_up
+warm_up()
+import farm_stereo_depth.road.kernels as road_kernels
+cold = [name for name in road_kernels.__all__ if not getattr(road_kernels, name).signatures]
+print(' '.join(cold) or 'none')
+"""
+
+
+@needs_kernels
+def test_the_warm_up_makes_every_road_kernel():
+    done = subprocess.run([sys.executable, '-c', _WARM_UP_COVERS], capture_output=True,
+                          text=True, timeout=600, check=False)
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert done.stdout.split() == ['none']
+
+
 # The loader waits for the owner's first frame before it loads (the load holds the interpreter
 # lock for most of a second, which the first frame would otherwise share).
 _LOADER_WAITS = """
