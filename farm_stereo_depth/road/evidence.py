@@ -338,6 +338,17 @@ def _texture_crop(image: NDArray[Any], rows: tuple[int, int],
     return texture_image(np.asarray(image)[top:bottom, left:right]), top, left
 
 
+def _pixels_of(pixel_xy: NDArray[np.integer], stride_px: int,
+               shape: tuple[int, ...]) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
+    """Return the pixels (columns, rows) of samples, each the ``stride_px`` square it starts."""
+    step = max(int(stride_px), 1)
+    dy, dx = np.divmod(np.arange(step * step), step)
+    xs = (np.asarray(pixel_xy[:, 0:1], np.int64) + dx[None, :]).ravel()
+    ys = (np.asarray(pixel_xy[:, 1:2], np.int64) + dy[None, :]).ravel()
+    inside = (xs < shape[1]) & (ys < shape[0])
+    return xs[inside], ys[inside]
+
+
 def face_evidence(left_image: NDArray[Any], right_image: NDArray[Any],
                   depth_m: NDArray[np.floating], pixel_xy: NDArray[np.integer],
                   stride_px: int, calibration: Calibration, origin_m: NDArray[np.float64],
@@ -368,12 +379,7 @@ def face_evidence(left_image: NDArray[Any], right_image: NDArray[Any],
 
     """
     height, width = depth_m.shape
-    step = max(int(stride_px), 1)
-    dy, dx = np.divmod(np.arange(step * step), step)
-    xs = (pixel_xy[:, 0:1] + dx[None, :]).ravel()
-    ys = (pixel_xy[:, 1:2] + dy[None, :]).ravel()
-    inside = (xs < width) & (ys < height)
-    xs, ys = xs[inside], ys[inside]
+    xs, ys = _pixels_of(pixel_xy, stride_px, depth_m.shape)
     if xs.size > MAX_PIXELS:
         pick = np.linspace(0, xs.size - 1, MAX_PIXELS).astype(np.intp)
         xs, ys = xs[pick], ys[pick]
@@ -435,13 +441,8 @@ def side_columns(left_image: NDArray[Any], right_image: NDArray[Any],
     ndarray of bool, shape (N,)
 
     """
-    height, width = depth_m.shape
-    step = max(int(stride_px), 1)
-    dy, dx = np.divmod(np.arange(step * step), step)
-    xs = (pixel_xy[:, 0:1] + dx[None, :]).ravel()
-    ys = (pixel_xy[:, 1:2] + dy[None, :]).ravel()
-    inside = (xs < width) & (ys < height)
-    xs, ys = xs[inside], ys[inside]
+    width = depth_m.shape[1]
+    xs, ys = _pixels_of(pixel_xy, stride_px, depth_m.shape)
     with np.errstate(divide='ignore', invalid='ignore'):
         face = (calibration.focal_baseline_px_m / np.asarray(depth_m[ys, xs], np.float64)
                 + calibration.disparity_offset_px)

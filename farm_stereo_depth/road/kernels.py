@@ -388,40 +388,22 @@ def ground_cut_kernel(along: NDArray[np.float64], base: NDArray[np.float64],
 
 
 @compiled
-def face_scores_kernel(left: NDArray[np.float64], right: NDArray[np.float32],
+def _score_disparities(left: NDArray[np.float64], right: NDArray[np.float32],
                        xs: NDArray[np.int64], rows: NDArray[np.int64],
-                       face: NDArray[np.float64], along: NDArray[np.float64],
-                       base: NDArray[np.float64], distance: NDArray[np.float64],
-                       height: NDArray[np.float64], levels: NDArray[np.float64],
-                       c: NDArray[np.float64], scores: NDArray[np.float64]) -> None:
-    """Score the face and each ground level (see :func:`.evidence.face_scores_numpy`).
+                       disparity: NDArray[np.float64], width: float, first: float,
+                       share: float, scores: NDArray[np.float64]) -> None:
+    """Correlate the left texture with the right sampled at each row of ``disparity`` (K, N).
 
-    ``left``: the left texture at the pixels; ``right``: the right texture's crop, whose rows
-    ``rows`` are the pixels' and whose first column is ``c[3]`` of the image; ``xs``: the
-    pixels' image columns; ``along``: each pixel's ray per metre of depth in the road frame;
-    ``base``: the camera in it (``rotation.T @ origin``); ``distance``, ``height``: the
-    profile's seen bins. ``c``: focal_baseline, disparity offset, image width, crop's first
-    column, share seen. ``scores[0]`` is the face's, ``scores[1 + k]`` level k's (NaN
-    when fewer than the share of the pixels see it).
+    A pixel counts where its disparity is finite and its match falls inside the image and the
+    crop; ``scores[k]`` is NaN when fewer than ``share`` of the pixels count.
     """
     n = xs.shape[0]
-    focal_baseline, offset, width, first = c[0], c[1], c[2], c[3]
-    share = c[4]
     crop_width = right.shape[1]
-    use_profile = distance.shape[0] >= 2
-    for k in range(levels.shape[0] + 1):
+    for k in range(disparity.shape[0]):
         count = 0
         sa = sb = saa = sbb = sab = 0.0
         for i in range(n):
-            if k == 0:
-                d = face[i]
-            else:
-                depth = _ground_cut(along[i, 0], along[i, 2], base[0], base[2],
-                                    levels[k - 1], distance, height, use_profile)
-                if not (depth > 0 and depth < math.inf):
-                    continue
-                d = focal_baseline / depth + offset
-            x = xs[i] - d
+            x = xs[i] - disparity[k, i]
             if not (x >= 0.0 and x <= width - 1):
                 continue
             xc = x - first
@@ -447,6 +429,37 @@ def face_scores_kernel(left: NDArray[np.float64], right: NDArray[np.float32],
 
 
 @compiled
+def face_scores_kernel(left: NDArray[np.float64], right: NDArray[np.float32],
+                       xs: NDArray[np.int64], rows: NDArray[np.int64],
+                       face: NDArray[np.float64], along: NDArray[np.float64],
+                       base: NDArray[np.float64], distance: NDArray[np.float64],
+                       height: NDArray[np.float64], levels: NDArray[np.float64],
+                       c: NDArray[np.float64], scores: NDArray[np.float64]) -> None:
+    """Score the face and each ground level (see :func:`.evidence.face_scores_numpy`).
+
+    ``left``: the left texture at the pixels; ``right``: the right texture's crop, whose rows
+    ``rows`` are the pixels' and whose first column is ``c[3]`` of the image; ``xs``: the
+    pixels' image columns; ``along``: each pixel's ray per metre of depth in the road frame;
+    ``base``: the camera in it (``rotation.T @ origin``); ``distance``, ``height``: the
+    profile's seen bins. ``c``: focal_baseline, disparity offset, image width, crop's first
+    column, share seen. ``scores[0]`` is the face's, ``scores[1 + k]`` level k's (NaN
+    when fewer than the share of the pixels see it).
+    """
+    n = xs.shape[0]
+    focal_baseline, offset = c[0], c[1]
+    use_profile = distance.shape[0] >= 2
+    disparity = np.empty((levels.shape[0] + 1, n))
+    disparity[0] = face
+    for k in range(levels.shape[0]):
+        for i in range(n):
+            depth = _ground_cut(along[i, 0], along[i, 2], base[0], base[2], levels[k],
+                                distance, height, use_profile)
+            ok = depth > 0 and depth < math.inf
+            disparity[k + 1, i] = focal_baseline / depth + offset if ok else math.nan
+    _score_disparities(left, right, xs, rows, disparity, c[2], c[3], c[4], scores)
+
+
+@compiled
 def shift_scores_kernel(left: NDArray[np.float64], right: NDArray[np.float32],
                         xs: NDArray[np.int64], rows: NDArray[np.int64],
                         face: NDArray[np.float64], shifts: NDArray[np.float64],
@@ -458,33 +471,8 @@ def shift_scores_kernel(left: NDArray[np.float64], right: NDArray[np.float32],
     ``scores[0]`` is the face's, ``scores[1 + k]`` that of disparity ``shifts[k]`` for all.
     """
     n = xs.shape[0]
-    width, first, share = c[0], c[1], c[2]
-    crop_width = right.shape[1]
-    for k in range(shifts.shape[0] + 1):
-        count = 0
-        sa = sb = saa = sbb = sab = 0.0
-        for i in range(n):
-            d = face[i] if k == 0 else shifts[k - 1]
-            x = xs[i] - d
-            if not (x >= 0.0 and x <= width - 1):
-                continue
-            xc = x - first
-            column = math.floor(xc)
-            if column < 0 or column > crop_width - 2:
-                continue
-            t = xc - column
-            j = int(column)
-            b = (1.0 - t) * right[rows[i], j] + t * right[rows[i], j + 1]
-            a = left[i]
-            count += 1
-            sa += a
-            sb += b
-            saa += a * a
-            sbb += b * b
-            sab += a * b
-        if count < share * n or count == 0:
-            scores[k] = math.nan
-            continue
-        va = saa - sa * sa / count
-        vb = sbb - sb * sb / count
-        scores[k] = (sab - sa * sb / count) / math.sqrt(va * vb + 1e-9)
+    disparity = np.empty((shifts.shape[0] + 1, n))
+    disparity[0] = face
+    for k in range(shifts.shape[0]):
+        disparity[k + 1] = shifts[k]
+    _score_disparities(left, right, xs, rows, disparity, c[0], c[1], c[2], scores)
