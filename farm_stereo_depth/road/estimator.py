@@ -392,7 +392,7 @@ class RoadEstimator:
                 enumerate(survivors, start=1)]
         members = np.concatenate([np.zeros(0, np.intp), *(m for _, m in survivors)])
         new_id = np.repeat(np.arange(1, len(survivors) + 1, dtype=np.int32),
-                           [m.size for _, m in survivors]).astype(np.int32)
+                           [m.size for _, m in survivors])
         return kept, ObstaclePoints(
             points_m=points.points_m[members], road_m=points.road_m[members],
             height_m=points.height_m[members], obstacle_id=new_id,

@@ -183,17 +183,10 @@ def ground_disparity(calibration: Calibration, origin_m: NDArray[np.float64],
         NaN where the ray does not reach the surface ahead.
 
     """
-    ray = np.stack([(np.asarray(u_px, np.float64) - calibration.cx_px) / calibration.fx_px,
-                    (np.asarray(v_px, np.float64) - calibration.cy_px) / calibration.fy_px,
-                    np.ones(len(u_px))], axis=1)
-    along = ray @ rotation  # each ray's forward, left, up per metre of depth
+    along = _rays_along(calibration, rotation, u_px, v_px)
     if kernels.enabled():
-        distance, height = profile_m
-        seen = np.isfinite(height)
         depth = np.empty((len(levels_m), len(u_px)))
-        ground_cut_kernel(np.ascontiguousarray(along), rotation.T @ origin_m,
-                          np.ascontiguousarray(np.asarray(distance, np.float64)[seen]),
-                          np.ascontiguousarray(np.asarray(height, np.float64)[seen]),
+        ground_cut_kernel(along, rotation.T @ origin_m, *_seen_bins(profile_m),
                           np.ascontiguousarray(levels_m, np.float64), depth)
     else:
         depth = ground_cut_depth(along, rotation.T @ origin_m, profile_m, levels_m)
@@ -201,6 +194,28 @@ def ground_disparity(calibration: Calibration, origin_m: NDArray[np.float64],
         disparity: NDArray[np.float64] = (calibration.focal_baseline_px_m / depth
                                           + calibration.disparity_offset_px)
     return disparity
+
+
+def _rays_along(calibration: Calibration, rotation: NDArray[np.float64], u_px: NDArray[Any],
+                v_px: NDArray[Any]) -> NDArray[np.float64]:
+    """Return each pixel's ray in the road frame: forward, left and up per metre of depth."""
+    ray = np.stack([(np.asarray(u_px, np.float64) - calibration.cx_px) / calibration.fx_px,
+                    (np.asarray(v_px, np.float64) - calibration.cy_px) / calibration.fy_px,
+                    np.ones(len(u_px))], axis=1)
+    return np.ascontiguousarray(ray @ rotation)
+
+
+def _seen_bins(profile_m: tuple[NDArray[np.float64], NDArray[np.float64]]) -> tuple[
+        NDArray[np.float64], NDArray[np.float64]]:
+    """Return the distances and heights of the profile's seen bins; none with fewer than two.
+
+    With none, the ground is the road plane (the kernels and :func:`ground_cut_depth` alike).
+    """
+    distance, height = (np.asarray(a, np.float64) for a in profile_m)
+    seen = np.isfinite(height)
+    if seen.sum() < 2:
+        return np.zeros(0), np.zeros(0)
+    return np.ascontiguousarray(distance[seen]), np.ascontiguousarray(height[seen])
 
 
 def profile_ahead(profile_m: tuple[NDArray[np.float64], NDArray[np.float64]],
@@ -252,12 +267,7 @@ def ground_cut_depth(along: NDArray[np.float64], base: NDArray[np.float64],
         camera is under it).
 
     """
-    distance, height = profile_m
-    seen = np.isfinite(height)
-    if seen.sum() < 2:
-        distance, height = np.zeros(0), np.zeros(0)
-    else:
-        distance, height = np.asarray(distance)[seen], np.asarray(height)[seen]
+    distance, height = _seen_bins(profile_m)
     forward, up = along[:, 0:1], along[:, 2:3]
     with np.errstate(divide='ignore', invalid='ignore'):
         corners = np.where(forward > 0, (distance[None, :] + base[0]) / forward, 0.0)
@@ -338,6 +348,20 @@ def _texture_crop(image: NDArray[Any], rows: tuple[int, int],
     return texture_image(np.asarray(image)[top:bottom, left:right]), top, left
 
 
+def _textured_pixels(left_image: NDArray[Any], right_image: NDArray[Any], xs: NDArray[np.int64],
+                     ys: NDArray[np.int64], face: NDArray[np.float64], width: int, *,
+                     right_from: int) -> _Pixels:
+    """Return the pixels with their left texture and the right texture from ``right_from`` on.
+
+    Only the crops around the pixels' rows are high-passed (:func:`_texture_crop`).
+    """
+    rows = (int(ys.min()), int(ys.max()) + 1)
+    left_tex, top, first = _texture_crop(left_image, rows, (int(xs.min()), int(xs.max()) + 1))
+    right_tex, top_r, first_r = _texture_crop(right_image, rows, (right_from, int(xs.max()) + 2))
+    return _Pixels(xs, ys, (ys - top_r).astype(np.intp), face,
+                   left_tex[ys - top, xs - first].astype(np.float64), right_tex, first_r, width)
+
+
 def _pixels_of(pixel_xy: NDArray[np.integer], stride_px: int,
                shape: tuple[int, ...]) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
     """Return the pixels (columns, rows) of samples, each the ``stride_px`` square it starts."""
@@ -378,7 +402,7 @@ def face_evidence(left_image: NDArray[Any], right_image: NDArray[Any],
         The ground levels tried.
 
     """
-    height, width = depth_m.shape
+    width = depth_m.shape[1]
     xs, ys = _pixels_of(pixel_xy, stride_px, depth_m.shape)
     if xs.size > MAX_PIXELS:
         pick = np.linspace(0, xs.size - 1, MAX_PIXELS).astype(np.intp)
@@ -391,24 +415,19 @@ def face_evidence(left_image: NDArray[Any], right_image: NDArray[Any],
     usable = np.isfinite(face) & (depth > 0) & np.isfinite(road)
     if usable.sum() < MIN_PIXELS:
         return FaceEvidence(np.nan, np.nan, np.nan, int(usable.sum()))
-    xs, ys, face = xs[usable], ys[usable], face[usable]
-    rows = (int(ys.min()), int(ys.max()) + 1)
-    left_tex, top, first = _texture_crop(left_image, rows, (int(xs.min()), int(xs.max()) + 1))
-    left = left_tex[ys - top, xs - first].astype(np.float64)
-    # The right image from its first column to the pixels': every disparity samples inside.
-    right_tex, top_r, first_r = _texture_crop(right_image, rows, (0, int(xs.max()) + 2))
-    pixels = _Pixels(xs, ys, (ys - top_r).astype(np.intp), face, left, right_tex, first_r,
-                     width)
+    # The right image from its first column on: every ground level samples inside.
+    pixels = _textured_pixels(left_image, right_image, xs[usable], ys[usable], face[usable],
+                              width, right_from=0)
     if kernels.enabled():
         scores = _scores_compiled(pixels, calibration, origin_m, rotation, profile_m, levels)
     else:
         scores = face_scores_numpy(pixels, calibration, origin_m, rotation, profile_m, levels)
     face_score, ground_scores = scores[0], scores[1:]
     if not np.isfinite(ground_scores).any():
-        return FaceEvidence(float(face_score), np.nan, np.nan, int(xs.size))
+        return FaceEvidence(float(face_score), np.nan, np.nan, int(pixels.xs.size))
     best = int(np.nanargmax(ground_scores))
     return FaceEvidence(float(face_score), float(ground_scores[best]), float(levels[best]),
-                        int(xs.size))
+                        int(pixels.xs.size))
 
 
 def side_columns(left_image: NDArray[Any], right_image: NDArray[Any],
@@ -450,15 +469,12 @@ def side_columns(left_image: NDArray[Any], right_image: NDArray[Any],
     keep = np.ones(pixel_xy.shape[0], bool)
     if not usable.any():
         return keep
-    xs, ys, face = xs[usable], ys[usable], face[usable]
-    rows = (int(ys.min()), int(ys.max()) + 1)
-    left_tex, top, first = _texture_crop(left_image, rows, (int(xs.min()), int(xs.max()) + 1))
-    left = left_tex[ys - top, xs - first].astype(np.float64)
-    # The right image from the nearest face's match to the pixels' (every hypothesis is the
-    # face or farther).
+    xs, face = xs[usable], face[usable]
+    # The right image from the nearest face's match on (every hypothesis is the face or
+    # farther).
     nearest = max(int(np.floor(xs.min() - face.max())) - 1, 0)
-    right_tex, top_r, first_r = _texture_crop(right_image, rows, (nearest, int(xs.max()) + 2))
-    right_rows = (ys - top_r).astype(np.intp)
+    pixels = _textured_pixels(left_image, right_image, xs, ys[usable], face, width,
+                              right_from=nearest)
     group = xs // SIDE_GROUP_PX
     order = np.argsort(group, kind='stable')
     groups, starts = np.unique(group[order], return_index=True)
@@ -471,9 +487,7 @@ def side_columns(left_image: NDArray[Any], right_image: NDArray[Any],
             return False
         farther = np.arange(calibration.disparity_offset_px + 0.5 * FARTHER_STEP_PX,
                             float(np.median(face[members])) - FARTHER_GAP_PX, FARTHER_STEP_PX)
-        pixels = _Pixels(xs[members], ys[members], right_rows[members], face[members],
-                         left[members], right_tex, first_r, width)
-        scores = scores_of(pixels, farther)
+        scores = scores_of(pixels.take(members), farther)
         if not np.isfinite(scores[0]):
             return False
         others = scores[1:][np.isfinite(scores[1:])]
@@ -528,6 +542,11 @@ class _Pixels:
     first: int
     width: int
 
+    def take(self, index: NDArray[np.intp]) -> _Pixels:
+        """Return these pixels at ``index`` (the same texture crop)."""
+        return _Pixels(self.xs[index], self.ys[index], self.rows[index], self.face[index],
+                       self.left[index], self.right, self.first, self.width)
+
 
 def face_scores_numpy(pixels: _Pixels, calibration: Calibration, origin_m: NDArray[np.float64],
                       rotation: NDArray[np.float64],
@@ -547,13 +566,9 @@ def _scores_compiled(pixels: _Pixels, calibration: Calibration, origin_m: NDArra
                      profile_m: tuple[NDArray[np.float64], NDArray[np.float64]],
                      levels: NDArray[np.float64]) -> NDArray[np.float64]:
     """:func:`face_scores_numpy` by :func:`.kernels.face_scores_kernel`."""
-    ray = np.stack([(pixels.xs - calibration.cx_px) / calibration.fx_px,
-                    (pixels.ys - calibration.cy_px) / calibration.fy_px,
-                    np.ones(pixels.xs.shape[0])], axis=1)
-    along = np.ascontiguousarray(ray @ rotation)
+    along = _rays_along(calibration, rotation, pixels.xs, pixels.ys)
     base = rotation.T @ origin_m
-    distance, height = profile_m
-    seen = np.isfinite(height)
+    distance, height = _seen_bins(profile_m)
     c = np.array([calibration.focal_baseline_px_m, calibration.disparity_offset_px,
                   float(pixels.width), float(pixels.first), MIN_SEEN_SHARE])
     scores = np.empty(levels.shape[0] + 1)
@@ -561,9 +576,7 @@ def _scores_compiled(pixels: _Pixels, calibration: Calibration, origin_m: NDArra
                        np.ascontiguousarray(pixels.xs, np.int64),
                        np.ascontiguousarray(pixels.rows, np.int64),
                        np.ascontiguousarray(pixels.face, np.float64), along, base,
-                       np.ascontiguousarray(distance[seen], np.float64),
-                       np.ascontiguousarray(height[seen], np.float64),
-                       np.ascontiguousarray(levels, np.float64), c, scores)
+                       distance, height, np.ascontiguousarray(levels, np.float64), c, scores)
     return scores
 
 
